@@ -1,0 +1,110 @@
+"""The contract between a benchmark task and the planners.
+
+A task owns its environment, data, key states, metrics, costs and pictures; the planners
+never look inside it.  Every array that crosses this boundary is in **world units**
+(the planners normalise), float32 unless said otherwise, and batched along dim 0.
+
+Window items (what ``Task.dataset(...)[i]`` returns, one window of horizon H):
+
+==================  ==========  ===========================================================
+key                 shape       meaning
+==================  ==========  ===========================================================
+``traj``            (H, d)      what the lower level diffuses (Maze2D: x, y, vx, vy;
+                                KUKA: 7 joint positions)
+``key_times``       (n,) int64  C: step index of each key state (paper eqs. 8-9)
+``key_values``      (n, m)      Y: key-state values on the GP state dims ``key_dims``
+``key_var``         (n, m)      diagonal of K_y per element; ``inf`` = that element is
+                                not observed (zero precision)
+``upper_target``    task shape  what the upper-level DDPM generates (Maze2D: the
+                                waypoints (n_wp, m); KUKA: the contact flags (H,))
+``upper_cond``      (c,)        what the upper level conditions on
+``inpaint_mask``    (H, d) bool entries of ``traj`` that Diffuser-style inpainting fixes
+``inpaint_values``  (H, d)      their values
+==================  ==========  ===========================================================
+
+The GP state of a task is ``[positions (dof), velocities (dof)]`` (see :mod:`hdiff.gp`).
+When the lower level diffuses positions only (``lower_positions_only``), ``traj`` holds
+the first ``dof`` state dims and the planner uses the positions-only prior view.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import DictConfig
+
+
+class Task(ABC):
+    """One benchmark.  Subclasses register with :func:`hdiff.tasks.register_task`."""
+
+    #: number of degrees of freedom of the GP prior (Maze2D: 2, KUKA: 7)
+    dof: int
+    #: GP time step between consecutive trajectory steps
+    dt: float
+    #: horizon H of a window
+    horizon: int
+    #: GP state dims that key states observe (indices into [pos, vel])
+    key_dims: tuple[int, ...]
+    #: whether the lower level diffuses positions only (velocities marginalised)
+    lower_positions_only: bool
+
+    def __init__(self, cfg: DictConfig):
+        self.cfg = cfg
+
+    # ---- data ------------------------------------------------------------------------
+    @abstractmethod
+    def generate_dataset(self, data_dir: Path, seed: int, overrides: dict[str, Any]) -> Path:
+        """Build this task's dataset under ``data_dir`` (``hdiff-datagen``); return its path."""
+
+    @abstractmethod
+    def dataset(self, data_dir: Path, split: str = "train") -> torch.utils.data.Dataset:
+        """Windows as dicts with the keys in the module docstring.
+
+        A missing, corrupt or foreign dataset raises ``FileNotFoundError``/``ValueError``
+        whose message names the ``hdiff-datagen`` command that builds the right one.
+        """
+
+    @abstractmethod
+    def perturb_keys(self, batch: dict[str, torch.Tensor], generator: torch.Generator
+                     ) -> dict[str, torch.Tensor]:
+        """Apply the configured (dC, dY) perturbation of Alg. 2 to a collated batch."""
+
+    # ---- evaluation ------------------------------------------------------------------
+    @abstractmethod
+    def eval_conditions(self, n: int, seed: int | None = None) -> dict[str, np.ndarray]:
+        """The fixed, seeded evaluation tasks: at least ``upper_cond``, ``inpaint_mask`` and
+        ``inpaint_values`` (batched), plus whatever :meth:`keys_from_upper`, :meth:`cost`
+        and :meth:`make_plans` need."""
+
+    @abstractmethod
+    def keys_from_upper(self, upper: np.ndarray, conditions: dict[str, np.ndarray]
+                        ) -> dict[str, np.ndarray]:
+        """Turn upper-level samples (world units) into ``key_times``, ``key_values``,
+        ``key_var`` for the lower level (test-time half of Alg. 3)."""
+
+    @abstractmethod
+    def make_plans(self, traj: np.ndarray, conditions: dict[str, np.ndarray],
+                   extras: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Assemble the task's ``plans.npz`` dict from generated trajectories (world units);
+        ``extras`` carries e.g. the upper-level output.  Fills ``success``."""
+
+    @abstractmethod
+    def score(self, plans: dict[str, np.ndarray]) -> dict[str, float]:
+        """Metrics of a ``plans`` dict: at least ``success_rate``, ``roughness``."""
+
+    @abstractmethod
+    def cost(self, traj: torch.Tensor, conditions: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Differentiable task cost (B,) of world-unit trajectories (EDMP guidance)."""
+
+    # ---- pictures --------------------------------------------------------------------
+    @abstractmethod
+    def plot_plans(self, plans: dict[str, np.ndarray], path: Path, max_plans: int = 8) -> Path:
+        """Save a PNG of a selection of plans; return its path."""
+
+    @abstractmethod
+    def log_rerun(self, plans: dict[str, np.ndarray], recording: Any) -> None:
+        """Log the scene and plans to a ``rerun.RecordingStream``."""

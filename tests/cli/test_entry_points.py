@@ -1,0 +1,26 @@
+"""Every console script declared in pyproject.toml exists and prints --help."""
+
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+SCRIPTS = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+
+
+@pytest.mark.parametrize("name", sorted(SCRIPTS))
+def test_help(name):
+    exe = Path(sys.executable).parent / name
+    out = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "usage" in out.stdout.lower() or "powered by hydra" in out.stdout.lower()
+
+
+def test_demo_writes_plot(tmp_path):
+    from hdiff.cli.demo import gp_demo
+
+    path = gp_demo(tmp_path, horizon=32, n_samples=4)
+    assert path.exists() and path.stat().st_size > 10_000
