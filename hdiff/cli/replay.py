@@ -1,0 +1,131 @@
+"""``hdiff-replay``: open a run's Rerun recording in the viewer.
+
+    hdiff-replay <run id | path/to/file.rrd> [--tracking-uri URI] [--artifact rollouts.rrd]
+                 [--dest DIR] [--web] [--port N] [--grpc-port N] [--print-only]
+
+A run id is looked up in the MLflow store (``--tracking-uri``, else
+``$MLFLOW_TRACKING_URI``, else ``sqlite:///mlflow.db``) and its artifact is downloaded to
+``--dest`` (default ``<tmp>/hdiff-replay/<run id>``). The file then opens in the native
+viewer (``rerun <file> --bind 127.0.0.1``) or, with ``--web``, is served on loopback only:
+``rerun <file> --bind 127.0.0.1 --web-viewer --web-viewer-port N --port M``; open the
+printed ``http://127.0.0.1:N`` address in a browser. ``--print-only`` prints the file and
+the command instead of running it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from hdiff.tracking.recording import rerun_executable
+
+DEFAULT_ARTIFACT = "rollouts.rrd"
+WEB_PORT = 9090
+GRPC_PORT = 9876
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="hdiff-replay",
+        description="Open a Rerun recording (.rrd) of an hdiff run in the Rerun viewer.",
+    )
+    parser.add_argument("target", help="MLflow run id, or path to an .rrd file")
+    parser.add_argument(
+        "--tracking-uri",
+        default=None,
+        help="MLflow store (default: $MLFLOW_TRACKING_URI, else sqlite:///mlflow.db)",
+    )
+    parser.add_argument(
+        "--artifact",
+        default=DEFAULT_ARTIFACT,
+        help=f"artifact path of the recording in the run (default: {DEFAULT_ARTIFACT})",
+    )
+    parser.add_argument(
+        "--dest", default=None, help="download folder (default: <tmp>/hdiff-replay/<run id>)"
+    )
+    parser.add_argument(
+        "--web", action="store_true", help="serve the web viewer on 127.0.0.1 instead"
+    )
+    parser.add_argument(
+        "--port", type=int, default=WEB_PORT, help=f"web viewer HTTP port (default {WEB_PORT})"
+    )
+    parser.add_argument(
+        "--grpc-port",
+        type=int,
+        default=GRPC_PORT,
+        help=f"data port the web viewer reads from (default {GRPC_PORT})",
+    )
+    parser.add_argument(
+        "--print-only", action="store_true", help="print the file and the command, run nothing"
+    )
+    return parser
+
+
+def _is_recording_path(target: str) -> bool:
+    return target.endswith((".rrd", ".rbl")) or "/" in target or Path(target).exists()
+
+
+def resolve_recording(
+    target: str,
+    tracking_uri: str | None = None,
+    artifact: str = DEFAULT_ARTIFACT,
+    dest: str | Path | None = None,
+) -> Path:
+    """Local ``.rrd`` for ``target``: the path itself, or the run's downloaded artifact."""
+    if _is_recording_path(target):
+        path = Path(target).expanduser()
+        if not path.is_file():
+            raise FileNotFoundError(
+                f"no recording at {path}; pass an existing .rrd file or an MLflow run id"
+            )
+        return path.resolve()
+    from hdiff.tracking.store import download_artifact
+
+    folder = Path(dest) if dest is not None else Path(tempfile.gettempdir()) / "hdiff-replay"
+    return download_artifact(target, artifact, folder / target, tracking_uri)
+
+
+def viewer_command(path: Path, web: bool, port: int, grpc_port: int) -> list[str]:
+    """The ``rerun`` command line that shows ``path``."""
+    cmd = [rerun_executable(), str(path), "--bind", "127.0.0.1"]
+    if web:
+        cmd += ["--web-viewer", "--web-viewer-port", str(port), "--port", str(grpc_port)]
+    return cmd
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    for name in ("port", "grpc_port"):
+        if not 0 <= getattr(args, name) <= 65535:
+            _parser().error(f"--{name.replace('_', '-')} must be a port number in 0..65535")
+    try:
+        path = resolve_recording(args.target, args.tracking_uri, args.artifact, args.dest)
+        cmd = viewer_command(path, args.web, args.port, args.grpc_port)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"hdiff-replay: error: {err}", file=sys.stderr)
+        return 2
+    print(f"recording: {path}")
+    print(f"command: {shlex.join(cmd)}")
+    if args.print_only:
+        return 0
+    if args.web:
+        print(f"web viewer: http://127.0.0.1:{args.port} (Ctrl-C to stop)")
+    try:
+        rc = subprocess.call(cmd)
+    except KeyboardInterrupt:
+        return 130
+    if rc != 0 and not args.web:
+        print(
+            "hdiff-replay: the native viewer failed (no display?); "
+            "try --web and open the printed address in a browser",
+            file=sys.stderr,
+        )
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())

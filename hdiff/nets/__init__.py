@@ -1,0 +1,18 @@
+"""Neural backbones: Diffuser's temporal UNet, condition encoders, EMA and builders."""
+
+from hdiff.nets.build import NETS, UNET_PRESETS, build_net, build_unet, count_parameters
+from hdiff.nets.ema import EMA
+from hdiff.nets.encoders import MLP, KeyEncoder
+from hdiff.nets.unet import TemporalUnet
+
+__all__ = [
+    "EMA",
+    "MLP",
+    "NETS",
+    "UNET_PRESETS",
+    "KeyEncoder",
+    "TemporalUnet",
+    "build_net",
+    "build_unet",
+    "count_parameters",
+]
