@@ -115,7 +115,8 @@ def run(horizons, dofs, repeats):
 
             t_mah_d = median_time(dense_mah, max(3, repeats // 10))
             ms = 1e3
-            print(f"{h:>4} {dof:>2} | {t_cold*ms:7.3f} / {t_dense*ms:7.1f} ({t_dense/t_cold:5.0f}x) | "
+            cold = f"{t_cold*ms:7.3f} / {t_dense*ms:7.1f} ({t_dense/t_cold:5.0f}x)"
+            print(f"{h:>4} {dof:>2} | {cold} | "
                   f"{t_cond*ms:8.3f}ms {t_hit*ms:6.3f}ms | "
                   f"{t_samp*ms:6.3f} / {t_samp_d*ms:6.2f} ({t_samp_d/t_samp:4.1f}x) | "
                   f"{t_mah*ms:6.3f} / {t_mah_d*ms:6.2f} ({t_mah_d/t_mah:4.1f}x)")

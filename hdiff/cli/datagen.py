@@ -14,7 +14,8 @@ from hdiff.tasks import get_task
 @hydra.main(config_path=str(CONF_DIR), config_name="datagen", version_base="1.3")
 def run(cfg: DictConfig) -> None:
     task = get_task(cfg.task)
-    overrides = {k: v for k, v in OmegaConf.to_container(cfg.overrides).items() if v is not None}
+    given = OmegaConf.to_container(cfg.overrides, resolve=True)
+    overrides = {k: v for k, v in given.items() if v is not None}
     path = task.generate_dataset(Path(cfg.data_dir), int(cfg.seed), overrides)
     print(f"dataset written to {path}")
 

@@ -1,13 +1,16 @@
-"""``hdiff-demo``: the GP core end to end on a 2-D trajectory.
+"""``hdiff-demo``: the main job at a small scale, end to end, in ``demo_out/``.
 
-Builds a constant-velocity prior, conditions it on a start state, a goal position and a
-soft waypoint (eqs. 8-9), draws samples, runs the structured forward process of eq. (10)
-on one of them and saves a PNG of mean, 2σ bands and samples.
+1. the GP core: a constant-velocity prior conditioned on a start, a soft waypoint and a
+   goal (eqs. 8-9), its samples and 2σ bands → ``gp_prior.png``;
+2. Maze2D umaze: generate a dataset, train the hierarchical GPMP planner (upper level,
+   then the lower level under N(ξ, K)), evaluate it, with an MLflow run and a Rerun
+   recording of plans and the denoising chain.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +34,7 @@ def gp_demo(out_dir: Path, horizon: int = 128, n_samples: int = 16, seed: int = 
     diff = StructuredDiffusion(n_steps=64, schedule="cosine")
     steps = torch.tensor([1, 16, 32, 64])
     noised = diff.q_sample(samples[:1].expand(4, -1, -1), steps, post, generator=gen)
-    print(f"prior: H={horizon}, state (x, y, vx, vy), dt=0.01, Qc=200")
+    print(f"GP prior: H={horizon}, state (x, y, vx, vy), dt=0.01, Qc=200")
     print(f"key states at t={times}: start (hard), waypoint (σ²=0.05), goal (σ²=1e-4)")
     err = (post.mean[times][:, :2] - torch.as_tensor(values[:, :2])).abs().max()
     print(f"posterior mean hits the key states within {float(err):.3g}")
@@ -45,13 +48,54 @@ def gp_demo(out_dir: Path, horizon: int = 128, n_samples: int = 16, seed: int = 
     return path
 
 
+def maze_demo(out_dir: Path, steps: int, n_data: int, n_tasks: int) -> dict:
+    from hydra import compose, initialize_config_dir
+
+    from hdiff.cli import CONF_DIR
+    from hdiff.pipeline.train import run_training
+    from hdiff.tasks import get_task
+
+    out_dir = out_dir.resolve()
+    overrides = [
+        "task=maze2d_umaze", "method=hgpmp", "experiment=cpu", f"data_dir={out_dir / 'data'}",
+        f"tracking_uri=sqlite:///{out_dir / 'mlflow.db'}", f"runs_dir={out_dir / 'runs'}",
+        f"experiment.steps={steps}", f"experiment.upper.steps={steps}",
+        f"experiment.eval.every={max(1, steps // 4)}", f"experiment.eval.final_tasks={n_tasks}",
+        f"experiment.checkpoint_every={steps}", f"task.datagen.n_steps={n_data}",
+        "resume=true",
+    ]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("train", overrides=overrides)
+    task = get_task(cfg.task)
+    try:
+        task.dataset(Path(cfg.data_dir))
+    except FileNotFoundError:
+        print(f"generating {n_data} Maze2D umaze steps into {cfg.data_dir}")
+        task.generate_dataset(Path(cfg.data_dir), 0, {"n_steps": n_data})
+    print(f"training hgpmp (upper + lower level, {steps} steps each) ...")
+    return run_training(cfg)
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("demo_out"))
-    parser.add_argument("--horizon", type=int, default=128)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--steps", type=int, default=1000, help="training steps per level")
+    parser.add_argument("--data-steps", type=int, default=200_000)
+    parser.add_argument("--tasks", type=int, default=20, help="evaluation tasks")
+    parser.add_argument("--gp-only", action="store_true", help="only the GP-core picture")
     args = parser.parse_args(argv)
-    gp_demo(args.out, args.horizon, seed=args.seed)
+    os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+    gp_demo(args.out)
+    if args.gp_only:
+        return
+    out = maze_demo(args.out, args.steps, args.data_steps, args.tasks)
+    run_dir = Path(out["out_dir"])
+    print("\nwhere to look:")
+    print(f"  plans picture   {run_dir / 'plans.png'}")
+    print(f"  plans           {run_dir / 'plans.npz'}")
+    print(f"  MLflow          mlflow ui --backend-store-uri sqlite:///{args.out / 'mlflow.db'}"
+          " --port 5000   (then http://127.0.0.1:5000)")
+    print(f"  Rerun replay    hdiff-replay {run_dir / 'rollouts.rrd'}   (or --web)")
 
 
 if __name__ == "__main__":

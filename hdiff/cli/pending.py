@@ -16,10 +16,3 @@ def _pending(prog: str, summary: str, issue: int) -> None:
 def report() -> None:
     _pending("hdiff-report", "Turn MLflow sweep runs into the paper's tables and figures.", 6)
 
-
-def train() -> None:
-    _pending("hdiff-train", "Train a planner: hdiff-train task=... method=... experiment=...", 4)
-
-
-def evaluate() -> None:
-    _pending("hdiff-eval", "Evaluate a trained planner: hdiff-eval run=<run id|ckpt>.", 4)

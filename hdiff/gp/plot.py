@@ -27,7 +27,8 @@ def plot_prior(prior: GPPrior, samples: np.ndarray, key_times, key_values, path:
     for s in samples:
         ax_xy.plot(s[:, 0], s[:, 1], color="tab:blue", alpha=0.25, lw=0.8)
     ax_xy.plot(mean[:, 0], mean[:, 1], color="k", lw=2, label="mean ξ")
-    ax_xy.scatter(key_values[:, 0], key_values[:, 1], color="tab:red", zorder=3, label="key states Y")
+    ax_xy.scatter(key_values[:, 0], key_values[:, 1], color="tab:red", zorder=3,
+                  label="key states Y")
     ax_xy.set(xlabel="x", ylabel="y", title="samples of N(ξ, K)", aspect="equal")
     ax_xy.legend(loc="best")
     t = np.arange(h)

@@ -19,20 +19,25 @@ from hdiff.gp.prior import GPPrior
 
 
 class PositionsView:
-    """N(ξ_pos, K_pos) over (H, dof) positions of a :class:`GPPrior`."""
+    """N(ξ_pos, K_pos) over the leading ``keep`` state dims of a :class:`GPPrior`
+    (default ``dof``: positions; ``2·dof`` keeps [pos, vel] of a constant-acceleration
+    prior)."""
 
-    def __init__(self, prior: GPPrior):
-        if prior.d == prior.dof:
+    def __init__(self, prior: GPPrior, keep: int | None = None):
+        keep = prior.dof if keep is None else int(keep)
+        if prior.d == prior.dof or not 0 < keep < prior.d or keep % prior.dof:
             raise ValueError("positions() needs a prior whose state stacks derivative orders "
-                             "[pos, vel, ...]; build it with constant_velocity/acceleration.")
+                             "[pos, vel, ...] (build it with constant_velocity/acceleration) "
+                             f"and keeps a whole number of orders; got keep={keep}, "
+                             f"dof={prior.dof}, d={prior.d}.")
         self.full = prior
-        self.horizon, self.d = prior.horizon, prior.dof
+        self.horizon, self.d = prior.horizon, keep
         self.noise_dim = prior.d
         self._chol_rest: np.ndarray | None = None
 
     @property
     def key(self):
-        return (self.full.key, "positions")
+        return (self.full.key, "marginal", self.d)
 
     @property
     def mean(self) -> torch.Tensor:
@@ -40,7 +45,7 @@ class PositionsView:
 
     @property
     def mean_precision(self) -> float:
-        """tr(Λ_pp)/(H·dof), the positions' analogue of :attr:`GPPrior.mean_precision`."""
+        """tr(Λ_pp)/(H·keep), the kept dims' analogue of :attr:`GPPrior.mean_precision`."""
         diag, _ = self.full._blocks()
         pos = diag[:, : self.d, : self.d]
         return float(np.trace(pos, axis1=1, axis2=2).sum() / (self.horizon * self.d))
@@ -85,9 +90,11 @@ class PositionsView:
         return self.full.mahalanobis(self.complete(v))
 
     def affine(self, scale, shift) -> PositionsView:
-        """Affine map of positions; higher orders scale alike (their shift is zero)."""
+        """Affine map of the kept dims; the marginalised orders scale like positions and
+        are not shifted."""
         a = np.broadcast_to(np.asarray(scale, dtype=np.float64), (self.d,))
         b = np.broadcast_to(np.asarray(shift, dtype=np.float64), (self.d,))
-        orders = self.full.d // self.d
-        full_b = np.concatenate([b] + [np.zeros(self.d)] * (orders - 1))
-        return PositionsView(self.full.affine(np.tile(a, orders), full_b))
+        dof, rest = self.full.dof, (self.full.d - self.d) // self.full.dof
+        full_a = np.concatenate([a] + [a[:dof]] * rest)
+        full_b = np.concatenate([b, np.zeros(rest * dof)])
+        return PositionsView(self.full.affine(full_a, full_b), self.d)

@@ -305,11 +305,12 @@ class GPPrior:
         return GPPrior(phi, w, obs, self._mean * a + b, dof=self.dof, key=key,
                        cache=self._cache)
 
-    def positions(self):
-        """The positions-only view N(ξ_pos, K_pos), other derivative orders marginalised."""
+    def positions(self, keep: int | None = None):
+        """The view N(ξ_pos, K_pos) on the leading ``keep`` state dims (default: positions),
+        the other derivative orders marginalised."""
         from hdiff.gp.positions import PositionsView
 
-        return PositionsView(self)
+        return PositionsView(self, keep)
 
 
 def _obs_precision(obs_cov, times: np.ndarray, m: int) -> tuple[np.ndarray, bytes]:

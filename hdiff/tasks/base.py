@@ -25,6 +25,11 @@ key                 shape       meaning
 The GP state of a task is ``[positions (dof), velocities (dof)]`` (see :mod:`hdiff.gp`).
 When the lower level diffuses positions only (``lower_positions_only``), ``traj`` holds
 the first ``dof`` state dims and the planner uses the positions-only prior view.
+
+When ``single_level_extra`` is set, planners without an upper level diffuse
+``upper_target`` as extra channels of the trajectory and hand them to :meth:`make_plans`
+as ``extras["upper"]`` (KUKA: the contact flags, as in Diffuser's KUKA state), so every
+method is scored on plans of the same content.
 """
 
 from __future__ import annotations
@@ -51,6 +56,8 @@ class Task(ABC):
     key_dims: tuple[int, ...]
     #: whether the lower level diffuses positions only (velocities marginalised)
     lower_positions_only: bool
+    #: whether single-level planners also diffuse ``upper_target`` (see module docstring)
+    single_level_extra: bool = False
 
     def __init__(self, cfg: DictConfig):
         self.cfg = cfg
@@ -67,6 +74,10 @@ class Task(ABC):
         A missing, corrupt or foreign dataset raises ``FileNotFoundError``/``ValueError``
         whose message names the ``hdiff-datagen`` command that builds the right one.
         """
+
+    @abstractmethod
+    def dataset_roughness(self, data_dir: Path) -> float:
+        """Average roughness of the training data: the reference line of the AR curves."""
 
     @abstractmethod
     def perturb_keys(self, batch: dict[str, torch.Tensor], generator: torch.Generator
@@ -93,14 +104,22 @@ class Task(ABC):
         ``extras`` carries e.g. the upper-level output.  Fills ``success``."""
 
     @abstractmethod
-    def score(self, plans: dict[str, np.ndarray]) -> dict[str, float]:
-        """Metrics of a ``plans`` dict: at least ``success_rate``, ``roughness``."""
+    def score(self, plans: dict[str, np.ndarray], closed_loop: bool | None = None
+              ) -> dict[str, float]:
+        """Metrics of a ``plans`` dict: at least ``success_rate``, ``roughness``; with
+        ``closed_loop`` also the metrics of executing the plans in the simulator
+        (``None``: the task config's default)."""
 
     @abstractmethod
     def cost(self, traj: torch.Tensor, conditions: dict[str, torch.Tensor]) -> torch.Tensor:
         """Differentiable task cost (B,) of world-unit trajectories (EDMP guidance)."""
 
     # ---- pictures --------------------------------------------------------------------
+    @abstractmethod
+    def trajectory_points(self, traj: np.ndarray) -> np.ndarray:
+        """Points that draw trajectories (..., H, d) → (..., H, 2|3) (Maze2D: positions;
+        KUKA: the end-effector path), e.g. for the denoising chain in Rerun."""
+
     @abstractmethod
     def plot_plans(self, plans: dict[str, np.ndarray], path: Path, max_plans: int = 8) -> Path:
         """Save a PNG of a selection of plans; return its path."""

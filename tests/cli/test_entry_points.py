@@ -1,14 +1,13 @@
-"""Every console script declared in pyproject.toml exists and prints --help."""
+"""Every console script of the installed package exists and prints --help."""
 
 import subprocess
 import sys
-import tomllib
+from importlib.metadata import distribution
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
-SCRIPTS = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+SCRIPTS = [ep.name for ep in distribution("hdiff").entry_points if ep.group == "console_scripts"]
 
 
 @pytest.mark.parametrize("name", sorted(SCRIPTS))

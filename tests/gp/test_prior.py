@@ -210,3 +210,26 @@ def test_condition_batch_groups_by_timing():
         assert rel_err(batch.mean[b], single.mean) < 1e-12
         assert rel_err(batch.mahalanobis(v)[b], single.mahalanobis(v[b])) < 1e-12
     assert batch.sample_noise(3).shape == (3, 32, 4)
+
+
+def test_fit_qc_recovers_the_generating_density():
+    from hdiff.gp.calibrate import fit_qc
+
+    qc = np.array([0.5, 4.0])
+    prior = GPPrior.constant_velocity(64, 2, 0.05, qc=qc, start_cov=1.0)
+    x = prior.sample(400, torch.Generator().manual_seed(9)).numpy()
+    est = fit_qc(x, 0.05, 2)
+    assert np.allclose(est, qc, rtol=0.03)
+
+
+def test_marginal_view_keeps_pos_and_vel_of_constant_acceleration():
+    post = GPPrior.constant_acceleration(20, 2, 0.1).condition([0, 19], np.ones((2, 2)), 1e-3,
+                                                               dims=(0, 1))
+    view = post.positions(keep=4)
+    idx = (np.arange(20)[:, None] * 6 + np.arange(4)).ravel()
+    k = post.dense_covariance().numpy()[np.ix_(idx, idx)]
+    v = torch.randn(3, 20, 4, dtype=torch.float64)
+    flat = v.reshape(3, -1).numpy()
+    ref = np.einsum("bi,ij,bj->b", flat, np.linalg.inv(k), flat)
+    assert view.mean.shape == (20, 4) and rel_err(view.mahalanobis(v), ref) < TOL
+    assert rel_err(view.dense_covariance(), k) < 1e-12

@@ -1,0 +1,15 @@
+# hdiff-eval run=<MLflow run id | path/to/planner.pt> [n_tasks=100]
+defaults:
+  - experiment: cpu
+  - hydra: quiet
+  - _self_
+
+run: ???
+n_tasks: 100
+seed: 0
+closed_loop: true
+expect_task: null           # e.g. maze2d_umaze: refuse a checkpoint of another task
+tracking_uri: null
+mlflow_experiment: hdiff
+runs_dir: runs
+device: auto

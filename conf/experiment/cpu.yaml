@@ -1,0 +1,20 @@
+# Minutes on a 2-core CPU: small UNet (dim 16, mults 1-2-4), short schedule.
+name: cpu
+auto_datagen: false
+steps: 3000
+batch_size: 32
+lr: 2.0e-4
+ema: {decay: 0.995, every: 10, start: 300}
+diffusion_steps: null        # null: the task's (Diffuser: 64 / 256 / 256 for the mazes)
+unet: {dim: 16, dim_mults: [1, 2, 4]}
+key_encoder: {hidden: 128, out_dim: 64}
+upper:
+  steps: 3000
+  n_steps: 32
+  unet: {dim: 16, dim_mults: [1, 2]}
+  cond_dim: 64
+  cond_hidden: 128
+eval: {every: 500, n_tasks: 10, final_tasks: 100, closed_loop: true}
+checkpoint_every: 500
+log_every: 50
+num_workers: 0

@@ -1,0 +1,20 @@
+# The paper's protocol (GPU): 100k steps at batch 32 on Diffuser's UNet (dim 32, 1-4-8).
+name: paper
+auto_datagen: false
+steps: 100000
+batch_size: 32
+lr: 2.0e-4
+ema: {decay: 0.995, every: 10, start: 2000}
+diffusion_steps: null
+unet: {dim: 32, dim_mults: [1, 4, 8]}
+key_encoder: {hidden: 128, out_dim: 64}
+upper:
+  steps: 100000
+  n_steps: 64
+  unet: {dim: 32, dim_mults: [1, 2]}
+  cond_dim: 64
+  cond_hidden: 128
+eval: {every: 5000, n_tasks: 10, final_tasks: 100, closed_loop: true}
+checkpoint_every: 5000
+log_every: 100
+num_workers: 2

@@ -1,0 +1,20 @@
+# Seconds: tests and CI.  A tiny dataset is generated when missing (task.smoke_datagen).
+name: smoke
+auto_datagen: true
+steps: 6
+batch_size: 8
+lr: 2.0e-4
+ema: {decay: 0.995, every: 2, start: 2}
+diffusion_steps: 4
+unet: {dim: 8, dim_mults: [1, 2, 4]}
+key_encoder: {hidden: 32, out_dim: 16}
+upper:
+  steps: 4
+  n_steps: 4
+  unet: {dim: 8, dim_mults: [1, 2]}
+  cond_dim: 16
+  cond_hidden: 32
+eval: {every: 3, n_tasks: 2, final_tasks: 3, closed_loop: false}
+checkpoint_every: 3
+log_every: 1
+num_workers: 0

@@ -1,0 +1,6 @@
+# Diffuser + KeyCond: Diffuser whose denoiser also sees MLP features of (Y, C).
+kind: diffuser_keycond
+prediction: x0
+inpaint: true
+perturb: true          # (dC, dY) perturbation of the training keys (Alg. 2)
+ky_scale: 1.0

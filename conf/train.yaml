@@ -1,0 +1,17 @@
+# hdiff-train task=<conf/task> method=<conf/method> experiment=<smoke|cpu|paper> seed=0
+defaults:
+  - task: maze2d_umaze
+  - method: hgpmp
+  - experiment: cpu
+  - hydra: quiet
+  - _self_
+
+seed: 0
+data_dir: data
+tracking_uri: null          # null: $MLFLOW_TRACKING_URI, else sqlite:///mlflow.db
+mlflow_experiment: hdiff
+runs_dir: runs              # checkpoints and model files: <runs_dir>/<run id>/
+upper_run: null             # reuse an upper level: its run id or planner.pt path
+resume: false               # continue the newest unfinished run of this config
+progress_bar: auto          # auto: a RichProgressBar only on a terminal
+device: auto                # Lightning accelerator: auto | cpu | gpu

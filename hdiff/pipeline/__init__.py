@@ -1,0 +1,1 @@
+"""Orchestration behind the CLIs: datasets, training runs, evaluation runs."""

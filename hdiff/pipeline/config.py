@@ -1,0 +1,93 @@
+"""Checks and model configs derived from the composed Hydra config (fail before training)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from hdiff.planners.registry import planner_class
+
+PREDICTIONS = ("eps", "x0")
+
+
+def validate(cfg: DictConfig) -> None:
+    """Raise ValueError for a config that cannot train, naming the key and the fix."""
+    cls = planner_class(cfg.method.kind)
+    h = int(cfg.task.horizon)
+    mults = list(cfg.experiment.unet.dim_mults)
+    factor = 2 ** (len(mults) - 1)
+    if h % factor:
+        raise ValueError(f"task.horizon={h} is not divisible by {factor} "
+                         f"(2**(len(experiment.unet.dim_mults)-1) for {mults}); use a horizon "
+                         f"such as {max(factor, h // factor * factor)}.")
+    method = cfg.method
+    if method.get("prediction", "x0") not in PREDICTIONS:
+        raise ValueError(f"method.prediction must be one of {PREDICTIONS}, got "
+                         f"{method.prediction!r}.")
+    if float(method.get("ky_scale", 1.0)) <= 0:
+        raise ValueError(f"method.ky_scale must be > 0 (it scales K_y), got {method.ky_scale}.")
+    for name, var in _key_variances(cfg.task):
+        if not var > 0:
+            raise ValueError(f"task.{name} = {var}: key-state variances (K_y) must be > 0; use "
+                             "a small value such as 1e-6 for a near-hard constraint.")
+    gp = method.get("gp")
+    if gp is not None:
+        if gp.qc != "auto" and not all(float(q) > 0 for q in _as_list(gp.qc)):
+            raise ValueError(f"method.gp.qc must be 'auto' or positive, got {gp.qc}.")
+        if method.get("prediction") == "eps" and method.get("structured_noise", True) and (
+                bool(cfg.task.get("lower_positions_only", False))):
+            raise ValueError("eps-prediction needs a square root of K over the diffused dims, "
+                             "which the positions-only prior does not have; set "
+                             "method.prediction=x0 for this task.")
+    if int(cfg.experiment.steps) < 1:
+        raise ValueError(f"experiment.steps must be >= 1, got {cfg.experiment.steps}.")
+    if cls.needs_upper and cfg.upper_run is None and int(cfg.experiment.upper.steps) < 1:
+        raise ValueError("experiment.upper.steps must be >= 1 (or pass upper_run=<run id>).")
+
+
+def _as_list(x) -> list:
+    return list(x) if OmegaConf.is_list(x) or isinstance(x, list | tuple) else [x]
+
+
+def _key_variances(task: DictConfig):
+    keys = task.get("key_var")
+    if keys is None:
+        return
+    for name, val in keys.items():
+        for v in _as_list(val):
+            if v != "inf":
+                yield f"key_var.{name}", float(v)
+
+
+def _container(node) -> Any:
+    return OmegaConf.to_container(node, resolve=True)
+
+
+def diffusion_steps(cfg: DictConfig) -> int:
+    n = cfg.experiment.get("diffusion_steps")
+    return int(cfg.task.diffusion_steps if n is None else n)
+
+
+def lower_config(cfg: DictConfig, stats: dict[str, Any]) -> dict[str, Any]:
+    exp = cfg.experiment
+    return {
+        "task": _container(cfg.task), "method": _container(cfg.method),
+        "model": {"unet": _container(exp.unet), "n_steps": diffusion_steps(cfg),
+                  "schedule": "cosine", "clip_denoised": 1.0,
+                  "key_encoder": _container(exp.key_encoder)},
+        "optim": {"lr": float(exp.lr), "ema": _container(exp.ema)},
+        "stats": stats, "seed": int(cfg.seed),
+    }
+
+
+def upper_config(cfg: DictConfig, stats: dict[str, Any]) -> dict[str, Any]:
+    up = cfg.experiment.upper
+    return {
+        "task": _container(cfg.task),
+        "model": {"unet": _container(up.unet), "n_steps": int(up.n_steps),
+                  "cond_dim": int(up.cond_dim), "cond_hidden": int(up.cond_hidden),
+                  "prediction": "eps"},
+        "optim": {"lr": float(cfg.experiment.lr), "ema": _container(cfg.experiment.ema)},
+        "stats": stats, "seed": int(cfg.seed),
+    }

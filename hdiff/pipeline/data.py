@@ -1,0 +1,22 @@
+"""The training dataset of a task; at ``experiment=smoke`` a tiny one is generated."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+
+def load_dataset(task, cfg: DictConfig):
+    data_dir = Path(cfg.data_dir)
+    try:
+        return task.dataset(data_dir, "train")
+    except FileNotFoundError:
+        smoke = cfg.task.get("smoke_datagen")
+        if not cfg.experiment.get("auto_datagen", False) or smoke is None:
+            raise
+    print(f"[hdiff] no {cfg.task.name} dataset in {data_dir}: generating a tiny one for "
+          f"experiment={cfg.experiment.name}")
+    data_seed = int(cfg.task.get("dataset", {}).get("seed", 0))  # the data, not the run seed
+    task.generate_dataset(data_dir, data_seed, OmegaConf.to_container(smoke, resolve=True))
+    return task.dataset(data_dir, "train")

@@ -1,0 +1,70 @@
+"""Plan a task set, score it, and write the artifacts every evaluation produces.
+
+Used by the training callback (10 fixed tasks, metrics only) and by ``hdiff-eval`` /
+the end of ``hdiff-train`` (the task's 100 tasks, plus ``plans.npz``, a PNG and
+``rollouts.rrd`` with the denoising chain on the ``diffusion_step`` timeline).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from hdiff.tracking import log_denoising_chain, open_recording
+
+
+def plan_tasks(planner, conditions: dict[str, np.ndarray], seed: int = 0,
+               return_chain: bool = False) -> dict[str, Any]:
+    """Run the upper level (if any) and the lower level on ``conditions``."""
+    gen = torch.Generator().manual_seed(seed)
+    t0 = time.perf_counter()
+    extras: dict[str, np.ndarray] = {}
+    keys = None
+    if planner.needs_upper:
+        if planner.upper is None:
+            raise ValueError(f"{planner.name} needs its upper level; train it with hdiff-train "
+                             "or pass upper_run=<run id>.")
+        extras["upper"] = planner.upper.to(planner.device).sample(conditions["upper_cond"], gen)
+        keys = planner.task.keys_from_upper(extras["upper"], conditions)
+        extras.update({k: np.asarray(v) for k, v in keys.items()})
+    out = planner.plan(conditions, keys, gen, return_chain=return_chain)
+    seconds = time.perf_counter() - t0
+    if out["extra"] is not None:  # single-level planners' own upper-target channels
+        extras["upper"] = out["extra"].cpu().numpy().squeeze(-1)
+    traj = out["traj"].cpu().numpy()
+    plans = planner.task.make_plans(traj, conditions, extras)
+    chain = out["chain"]
+    return {"plans": plans, "chain": None if chain is None else chain.cpu().numpy(),
+            "seconds_per_plan": seconds / len(traj)}
+
+
+def metrics_of(planner, result: dict[str, Any], closed_loop: bool = False) -> dict[str, float]:
+    task = planner.task
+    scores = task.score(result["plans"], closed_loop=closed_loop) if closed_loop else \
+        task.score(result["plans"])
+    out = {f"eval/{k}": float(v) for k, v in scores.items() if np.isscalar(v)}
+    out["eval/dataset_roughness"] = float(planner.config["stats"]["dataset_roughness"])
+    out["eval/plan_seconds"] = float(result["seconds_per_plan"])
+    return out
+
+
+def write_artifacts(planner, result: dict[str, Any], out_dir: Path, n_chain: int = 4
+                    ) -> dict[str, Path]:
+    """``plans.npz``, ``plans.png`` and ``rollouts.rrd`` under ``out_dir``."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    task, plans = planner.task, result["plans"]
+    paths = {"plans": out_dir / "plans.npz"}
+    np.savez_compressed(paths["plans"], **plans)
+    paths["figure"] = task.plot_plans(plans, out_dir / "plans.png")
+    paths["recording"] = out_dir / "rollouts.rrd"
+    with open_recording(f"hdiff-{task.cfg.name}-{planner.name}", paths["recording"]) as rec:
+        task.log_rerun(plans, rec)
+        if result["chain"] is not None:
+            chain = result["chain"][:, :n_chain]
+            log_denoising_chain(rec, "denoising", task.trajectory_points(chain))
+    return paths

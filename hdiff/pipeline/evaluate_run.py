@@ -1,0 +1,94 @@
+"""``hdiff-eval``: evaluate a trained planner on its task's fixed task set, in MLflow.
+
+The evaluation is its own MLflow run, a child of the training run (``mlflow.parentRunId``),
+holding ``eval/*`` metrics and the artifacts ``plans.npz``, ``plans.png`` and
+``rollouts.rrd``; the training run gets the tag ``hdiff.eval_run``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig
+
+from hdiff.pipeline.evaluate import metrics_of, plan_tasks, write_artifacts
+from hdiff.planners import checkpoints
+from hdiff.tracking import (
+    client,
+    download_artifact,
+    get_run,
+    log_file,
+    log_metrics,
+    resolve_tracking_uri,
+    retry_locked,
+)
+
+TAG = "hdiff."
+
+
+def resolve_model(run: str, cfg: DictConfig) -> Path:
+    """A model file path, or an MLflow run id → its ``planner.pt`` (local copy first)."""
+    path = Path(run)
+    if path.suffix in {".pt", ".ckpt"} or path.exists():
+        if path.suffix == ".ckpt":
+            raise ValueError(f"{path} is a Lightning training checkpoint; pass the run's "
+                             "planner.pt (beside it in the run folder) or the run id.")
+        return path
+    local = Path(cfg.runs_dir) / run / "planner.pt"
+    if local.is_file():
+        return local
+    uri = resolve_tracking_uri(cfg.tracking_uri)
+    get_run(run, uri)
+    return download_artifact(run, "model/planner.pt", Path(cfg.runs_dir) / run, uri)
+
+
+def load_with_upper(run: str, cfg: DictConfig):
+    planner = checkpoints.load(resolve_model(run, cfg), expect_task=cfg.get("expect_task"))
+    ref = checkpoints.read(resolve_model(run, cfg)).get("upper")
+    if getattr(planner, "needs_upper", False):
+        if ref is None:
+            raise ValueError(f"model {run} needs an upper level but names none; retrain it.")
+        model = Path(ref["model"])
+        if not model.is_file():
+            model = resolve_model(ref["run_id"], cfg)
+        checkpoints.attach_upper(planner, checkpoints.load(model,
+                                                           planner.config["task"]["name"]))
+    return planner
+
+
+def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks: int
+                     ) -> dict[str, Any]:
+    task, exp = planner.task, cfg.experiment
+    conditions = task.eval_conditions(n_tasks, int(task.cfg.eval.seed))
+    result = plan_tasks(planner, conditions, seed=int(cfg.seed), return_chain=True)
+    metrics = metrics_of(planner, result, closed_loop=bool(exp.eval.get("closed_loop", False)))
+    uri = resolve_tracking_uri(cfg.tracking_uri)
+    mlc = client(uri)
+    tags = {f"{TAG}task": task.cfg.name, f"{TAG}method": planner.name,
+            f"{TAG}seed": str(cfg.seed), f"{TAG}scale": str(exp.name), f"{TAG}role": "eval"}
+    experiment_id = None
+    if train_run_id is not None:
+        parent = get_run(train_run_id, uri)
+        experiment_id = parent.info.experiment_id
+        tags["mlflow.parentRunId"] = train_run_id
+        tags.update({k: v for k, v in parent.data.tags.items()
+                     if k in {f"{TAG}seed", f"{TAG}scale", f"{TAG}upper_run"}})
+    else:
+        from hdiff.tracking import get_or_create_experiment
+
+        experiment_id = get_or_create_experiment(cfg.mlflow_experiment, uri)
+    run = retry_locked(lambda: mlc.create_run(
+        experiment_id, tags=tags, run_name=f"{task.cfg.name}/{planner.name}/eval"))
+    run_id = run.info.run_id
+    log_metrics(mlc, run_id, metrics, step=0)
+    out_dir = Path(cfg.runs_dir) / run_id
+    for path in write_artifacts(planner, result, out_dir).values():
+        log_file(mlc, run_id, path)
+    retry_locked(lambda: mlc.set_terminated(run_id))
+    if train_run_id is not None:
+        retry_locked(lambda: mlc.set_tag(train_run_id, f"{TAG}eval_run", run_id))
+    print(f"[hdiff] evaluation run {run_id}: "
+          + ", ".join(f"{k.split('/')[-1]}={v:.4g}" for k, v in metrics.items()))
+    print(f"[hdiff] artifacts in {out_dir.resolve()}")
+    return {"eval_run_id": run_id, "metrics": metrics, "out_dir": str(out_dir)}

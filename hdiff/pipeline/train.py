@@ -1,0 +1,181 @@
+"""``hdiff-train``: (upper level →) lower level → final evaluation, tracked in MLflow.
+
+Every model trains in its own MLflow run, tagged ``hdiff.task/method/seed/scale/role`` and
+``hdiff.config_hash`` (the identity of its resolved config).  Checkpoints live beside
+the run in ``<runs_dir>/<run id>/``.  ``resume=true`` continues the newest unfinished run
+with the same identity from its ``last.ckpt`` (and skips a finished one); a finished upper
+level of the same task, seed and scale is always reused, so KeyCond and hgpmp share it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+import warnings
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import torch
+from lightning.pytorch.callbacks import RichProgressBar
+from omegaconf import DictConfig, OmegaConf
+
+from hdiff.pipeline.callbacks import EvalCallback, LastCheckpoint
+from hdiff.pipeline.config import lower_config, upper_config, validate
+from hdiff.pipeline.data import load_dataset
+from hdiff.pipeline.evaluate_run import evaluate_and_log
+from hdiff.planners import checkpoints
+from hdiff.planners.registry import planner_class
+from hdiff.planners.stats import dataset_stats
+from hdiff.planners.upper import UpperPlanner
+from hdiff.tasks import get_task
+from hdiff.tracking import (
+    client,
+    flatten_config,
+    get_or_create_experiment,
+    log_file,
+    log_params,
+    resolve_tracking_uri,
+    retry_locked,
+)
+from hdiff.tracking.resume import ResumingMLFlowLogger
+
+TAG = "hdiff."
+
+
+def identity(config: dict[str, Any], role: str, exp: dict[str, Any]) -> str:
+    """Hash of what defines a model (not its derived stats): resumes and reuse key on it."""
+    keep = {k: v for k, v in config.items() if k != "stats"}
+    blob = json.dumps({"role": role, "config": keep, "steps": exp["steps"],
+                       "batch_size": exp["batch_size"]}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def find_run(uri: str, experiment_id: str, config_hash: str):
+    """Newest run with this identity, or None."""
+    runs = retry_locked(lambda: client(uri).search_runs(
+        [experiment_id], filter_string=f"tags.`{TAG}config_hash` = '{config_hash}'",
+        order_by=["attributes.start_time DESC"], max_results=1))
+    return runs[0] if runs else None
+
+
+def _loader(dataset, exp: dict[str, Any]) -> torch.utils.data.DataLoader:
+    batch = int(exp["batch_size"])
+    return torch.utils.data.DataLoader(
+        dataset, batch_size=batch, shuffle=True, drop_last=len(dataset) > batch,
+        num_workers=int(exp.get("num_workers", 0)), persistent_workers=False)
+
+
+def fit(module, cfg: DictConfig, role: str, dataset, upper_ref: dict | None = None
+        ) -> dict[str, str]:
+    """Train ``module`` in its MLflow run (new, resumed or reused); export ``planner.pt``."""
+    exp = OmegaConf.to_container(cfg.experiment, resolve=True)
+    uri = resolve_tracking_uri(cfg.tracking_uri)
+    exp_id = get_or_create_experiment(cfg.mlflow_experiment, uri)
+    ident = identity(module.config, role, exp)
+    runs_dir = Path(cfg.runs_dir).resolve()
+    previous = find_run(uri, exp_id, ident)
+    if previous is not None and previous.info.status == "FINISHED" and (
+            cfg.resume or role == "upper"):
+        run_id = previous.info.run_id
+        model = runs_dir / run_id / "planner.pt"
+        if model.is_file():
+            print(f"[hdiff] reusing finished {role} run {run_id}")
+            return {"run_id": run_id, "model": str(model), "reused": True}
+    run_id, ckpt = None, None
+    if cfg.resume and previous is not None:
+        last = runs_dir / previous.info.run_id / "checkpoints" / "last.ckpt"
+        if last.is_file():
+            run_id, ckpt = previous.info.run_id, str(last)
+            print(f"[hdiff] resuming {role} run {run_id} from {last}")
+    method = module.name
+    tags = {f"{TAG}task": cfg.task.name, f"{TAG}method": method, f"{TAG}seed": cfg.seed,
+            f"{TAG}scale": exp["name"], f"{TAG}role": role, f"{TAG}config_hash": ident}
+    if upper_ref is not None:
+        tags[f"{TAG}upper_run"] = upper_ref["run_id"]
+    logger = ResumingMLFlowLogger(
+        experiment_name=cfg.mlflow_experiment, tracking_uri=uri, run_id=run_id,
+        run_name=f"{cfg.task.name}/{method}/s{cfg.seed}/{exp['name']}",
+        tags={k: str(v) for k, v in tags.items()})
+    run_id = logger.run_id
+    if ckpt is None:
+        params = flatten_config({"config": {k: v for k, v in module.config.items()
+                                            if k != "stats"}, "experiment": exp})
+        log_params(logger.experiment, run_id, params)
+    run_dir = runs_dir / run_id
+    ckpt_dir = run_dir / "checkpoints"
+    callbacks: list[L.Callback] = [LastCheckpoint(ckpt_dir, exp["checkpoint_every"])]
+    if role == "lower" and int(exp["eval"]["every"]) > 0:
+        callbacks.append(EvalCallback(exp["eval"]["every"], exp["eval"]["n_tasks"],
+                                      cfg.task.eval.seed))
+    bar = _progress(cfg)
+    if bar:
+        callbacks.append(RichProgressBar())
+    trainer = L.Trainer(
+        max_steps=int(exp["steps"] if role == "lower" else exp["upper"]["steps"]),
+        max_epochs=-1, logger=logger, callbacks=callbacks, enable_progress_bar=bar,
+        log_every_n_steps=int(exp.get("log_every", 50)), num_sanity_val_steps=0,
+        limit_val_batches=0, enable_model_summary=False, default_root_dir=str(run_dir),
+        accelerator=cfg.device, devices=1, enable_checkpointing=False)
+    with warnings.catch_warnings():  # the frozen EMA copy is in eval mode by design
+        warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode")
+        if ckpt is None:
+            trainer.fit(module, train_dataloaders=_loader(dataset, exp))
+        else:
+            trainer.fit(module, train_dataloaders=_loader(dataset, exp), ckpt_path=ckpt)
+    model = checkpoints.export(module, run_dir / "planner.pt", upper_ref)
+    log_file(logger.experiment, run_id, model, "model")
+    return {"run_id": run_id, "model": str(model), "reused": False}
+
+
+def _progress(cfg: DictConfig) -> bool:
+    if cfg.progress_bar == "auto":
+        return sys.stdout.isatty()
+    return bool(cfg.progress_bar)
+
+
+def ensure_upper(cfg: DictConfig, task, dataset, stats: dict) -> tuple[dict, UpperPlanner]:
+    """The upper level of ``upper_run`` (run id or model path), else train/reuse one."""
+    if cfg.upper_run:
+        from hdiff.pipeline.evaluate_run import resolve_model
+
+        path = resolve_model(str(cfg.upper_run), cfg)
+        upper = checkpoints.load(path, expect_task=cfg.task.name)
+        if not isinstance(upper, UpperPlanner):
+            raise ValueError(f"upper_run={cfg.upper_run} is a {upper.name} model, not an "
+                             "upper level; pass the run id of an upper-level run.")
+        return {"run_id": str(cfg.upper_run), "model": str(path)}, upper
+    L.seed_everything(int(cfg.seed), verbose=False)
+    upper = UpperPlanner(upper_config(cfg, stats))
+    ref = fit(upper, cfg, "upper", dataset)
+    return ref, checkpoints.load(Path(ref["model"]), expect_task=cfg.task.name)
+
+
+def run_training(cfg: DictConfig) -> dict[str, Any]:
+    validate(cfg)
+    task = get_task(cfg.task)
+    cls = planner_class(cfg.method.kind)
+    dataset = load_dataset(task, cfg)
+    stats = dataset_stats(task, dataset, OmegaConf.to_container(cfg.method, resolve=True),
+                          seed=int(cfg.seed))
+    stats["dataset_roughness"] = float(task.dataset_roughness(Path(cfg.data_dir)))
+    upper_ref, upper = (None, None)
+    if cls.needs_upper:
+        upper_ref, upper = ensure_upper(cfg, task, dataset, stats)
+    L.seed_everything(int(cfg.seed), verbose=False)
+    module = cls(lower_config(cfg, stats))
+    if upper is not None:
+        checkpoints.attach_upper(module, upper)
+    ref = fit(module, cfg, "lower", dataset, upper_ref)
+    out: dict[str, Any] = {"train_run_id": ref["run_id"], "model": ref["model"],
+                           "upper_run_id": upper_ref["run_id"] if upper_ref else None}
+    done = ref["reused"] and f"{TAG}eval_run" in retry_locked(lambda: client(
+        resolve_tracking_uri(cfg.tracking_uri)).get_run(ref["run_id"])).data.tags
+    if cfg.experiment.eval.final_tasks and not done:
+        module = checkpoints.load(Path(ref["model"]), expect_task=cfg.task.name)
+        if upper is not None:
+            checkpoints.attach_upper(module, upper)
+        out.update(evaluate_and_log(module, cfg, ref["run_id"],
+                                    n_tasks=int(cfg.experiment.eval.final_tasks)))
+    return out

@@ -1,0 +1,9 @@
+"""Planners as LightningModules: Diffuser, Diffuser + KeyCond, EDMP, hierarchical GPMP
+(lower levels, registered by ``method.kind``) and the shared upper level."""
+
+from hdiff.planners import diffuser, edmp, hgpmp, keycond  # noqa: F401  (registration)
+from hdiff.planners.base import LowerPlanner
+from hdiff.planners.registry import PLANNERS, planner_class, register_planner
+from hdiff.planners.upper import UpperPlanner
+
+__all__ = ["PLANNERS", "LowerPlanner", "UpperPlanner", "planner_class", "register_planner"]

@@ -1,0 +1,205 @@
+"""The lower-level trajectory diffusion shared by every method.
+
+A method is a subclass that answers three questions, each a hook:
+
+* :meth:`LowerPlanner.make_prior` — which corruption N(ξ, K)? (``None``: N(0, I))
+* :meth:`LowerPlanner.uses_key_features` — does the denoiser see key-state features?
+* :meth:`LowerPlanner.make_guide` — is the reverse mean guided by a cost (EDMP)?
+
+Everything else — backbone, normaliser, schedule, optimiser (Adam), EMA, loss (eq. 16),
+Diffuser-style inpainting and the sampler (Alg. 3) — is shared, so methods differ only in
+how task structure enters.  All tensors crossing the task boundary are in world units;
+inside, trajectories live in [−1, 1] coordinates of a per-dimension min–max normaliser.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import lightning as L
+import numpy as np
+import torch
+from torch import nn
+
+from hdiff.diffusion import StructuredDiffusion
+from hdiff.nets import EMA, KeyEncoder, build_unet
+from hdiff.planners.normalizer import MinMaxNormalizer
+from hdiff.tasks import Task, get_task
+
+
+class Denoiser(nn.Module):
+    """UNet plus the optional key encoder (Y, C) → UNet condition (paper Sec. V-B)."""
+
+    def __init__(self, unet: nn.Module, key_encoder: KeyEncoder | None):
+        super().__init__()
+        self.unet, self.key_encoder = unet, key_encoder
+
+    def forward(self, x, i, keys: dict[str, torch.Tensor] | None = None):
+        cond = None
+        if self.key_encoder is not None:
+            cond = self.key_encoder(keys["values"], keys["times"], keys["mask"])
+        return self.unet(x, i, cond)
+
+
+class LowerPlanner(L.LightningModule):
+    """Base LightningModule of the four planners; see the module docstring."""
+
+    #: registry name, set by :func:`hdiff.planners.register_planner`
+    name: ClassVar[str] = ""
+    #: whether the method needs the upper level's key states (KeyCond, hgpmp)
+    needs_upper: ClassVar[bool] = False
+
+    def __init__(self, config: dict[str, Any]):
+        """``config``: plain dict with ``task``, ``method``, ``model``, ``optim`` and
+        ``stats`` (normaliser bounds and calibrated values); saved as hyperparameters."""
+        super().__init__()
+        self.save_hyperparameters({"config": config})
+        self.config = config
+        self.task: Task = get_task(_as_cfg(config["task"]))
+        method, model = config["method"], config["model"]
+        stats = config["stats"]
+        #: channels of ``upper_target`` diffused with the trajectory (Task.single_level_extra)
+        self.extra = len(stats["upper_min"]) if (
+            self.task.single_level_extra and not self.needs_upper) else 0
+        low, high = list(stats["traj_min"]), list(stats["traj_max"])
+        if self.extra:
+            low, high = low + list(stats["upper_min"]), high + list(stats["upper_max"])
+        self.normalizer = MinMaxNormalizer(low, high)
+        self.diffusion = StructuredDiffusion(model["n_steps"], model.get("schedule", "cosine"),
+                                             prediction=method.get("prediction", "x0"))
+        self.inpaint_enabled = bool(method.get("inpaint", True))
+        self.clip = model.get("clip_denoised", 1.0)
+        d = len(low)
+        encoder = None
+        if self.uses_key_features():
+            enc = dict(model.get("key_encoder", {}))
+            encoder = KeyEncoder(n_keys=stats["n_keys"], key_dim=len(self.task.key_dims),
+                                 horizon=self.task.horizon, with_mask=True, **enc)
+        unet = build_unet(model["unet"], transition_dim=d,
+                          cond_dim=encoder.out_dim if encoder is not None else 0)
+        unet.check_horizon(self.task.horizon)
+        self.denoiser = Denoiser(unet, encoder)
+        ema = config["optim"]["ema"]
+        self.ema = EMA(self.denoiser, decay=ema["decay"], update_every=ema["every"],
+                       start_step=ema["start"])
+        self.upper = None  # attached by hdiff.planners.checkpoints.attach_upper
+        self._perturb_gen = torch.Generator().manual_seed(int(config.get("seed", 0)))
+
+    # ---- hooks -------------------------------------------------------------------------
+    def uses_key_features(self) -> bool:
+        return False
+
+    def make_prior(self, keys: dict[str, torch.Tensor]):
+        """The corruption prior for a batch of normalised keys; ``None`` = N(0, I)."""
+        return None
+
+    def make_guide(self, conditions: dict[str, torch.Tensor]):
+        """``guide(mean, step)`` for the sampler, or ``None``."""
+        return None
+
+    # ---- keys and inpainting -----------------------------------------------------------
+    def normalize_keys(self, times, values, var) -> dict[str, torch.Tensor]:
+        """World-unit key states → normalised values, variances (× a²) and the mask."""
+        a, b = self.normalizer.select(self.task.key_dims)
+        a, b = a.to(values), b.to(values)
+        var = torch.as_tensor(var, dtype=torch.float64)
+        mask = torch.isfinite(var)
+        vals = torch.where(mask.to(values.device), values * a + b, torch.zeros_like(values))
+        scale = float(self.config["method"].get("ky_scale", 1.0))
+        var_n = var * (a.double().cpu() ** 2) * scale
+        return {"times": torch.as_tensor(times, dtype=torch.long, device=values.device),
+                "values": vals, "var": var_n, "mask": mask.to(values)}
+
+    def _with_extra(self, traj, upper, mask, values):
+        """Append the ``upper_target`` channels (unconstrained by inpainting)."""
+        if not self.extra:
+            return traj, mask, values
+        seq = upper.reshape(*upper.shape[:2], -1).to(values.dtype)
+        pad = torch.zeros_like(seq)
+        return (None if traj is None else torch.cat([traj, seq], -1),
+                torch.cat([mask, pad.bool()], -1), torch.cat([values, pad], -1))
+
+    def inpainter(self, mask: torch.Tensor, values_world: torch.Tensor):
+        if not self.inpaint_enabled:
+            return None
+        target = self.normalizer(values_world)
+
+        def inpaint(x: torch.Tensor) -> torch.Tensor:
+            return torch.where(mask.to(x.device), target.to(x), x)
+
+        return inpaint
+
+    # ---- training ----------------------------------------------------------------------
+    def training_step(self, batch: dict[str, torch.Tensor], _idx: int) -> torch.Tensor:
+        if self.needs_upper and self.config["method"].get("perturb", True):
+            batch = self.task.perturb_keys(batch, self._perturb_gen)
+        traj, mask, values = self._with_extra(batch["traj"], batch["upper_target"],
+                                              batch["inpaint_mask"], batch["inpaint_values"])
+        x0 = self.normalizer(traj)
+        keys = self.normalize_keys(batch["key_times"], batch["key_values"], batch["key_var"])
+        prior = self.make_prior(keys)
+        n = x0.shape[0]
+        i = torch.randint(1, self.diffusion.n_steps + 1, (n,), device=x0.device)
+        noise_dim = x0.shape[-1] if prior is None else prior.noise_dim
+        noise = torch.randn(n, x0.shape[1], noise_dim, device=x0.device, dtype=x0.dtype)
+        x_i = self.diffusion.q_sample(x0, i, prior, noise=noise)
+        inpaint = self.inpainter(mask, values)
+        if inpaint is not None:
+            x_i = inpaint(x_i)
+        out = self.denoiser(x_i, i, keys if self.uses_key_features() else None)
+        if inpaint is not None and self.diffusion.prediction == "x0":
+            out = inpaint(out)
+        loss = self.diffusion.loss(out, x0, i, prior, noise=noise).mean()
+        if not torch.isfinite(loss):
+            raise FloatingPointError(
+                f"non-finite training loss at step {self.global_step}; the last checkpoint is "
+                "kept. Lower the learning rate or check the dataset for NaNs.")
+        self.log("train/loss", loss, prog_bar=True)
+        return loss
+
+    def on_train_batch_end(self, *_args) -> None:
+        self.ema.update(self.denoiser, self.global_step)
+
+    def configure_optimizers(self):
+        return torch.optim.Adam(self.denoiser.parameters(), lr=self.config["optim"]["lr"])
+
+    # ---- planning (Alg. 3) -------------------------------------------------------------
+    @torch.no_grad()
+    def plan(self, conditions: dict[str, np.ndarray], keys: dict[str, np.ndarray] | None,
+             generator: torch.Generator | None = None, return_chain: bool = False
+             ) -> dict[str, torch.Tensor | None]:
+        """Alg. 3 for evaluation conditions (and upper-level keys), in world units:
+        ``traj`` (B, H, d), ``extra`` (B, H, e) or None, ``chain`` (N+1, B, H, d) or None."""
+        dev = self.device
+        mask = torch.as_tensor(conditions["inpaint_mask"], device=dev)
+        values = torch.as_tensor(conditions["inpaint_values"], dtype=torch.float32, device=dev)
+        n, h, d = mask.shape
+        if self.extra:
+            _, mask, values = self._with_extra(None, torch.zeros(n, h, self.extra, device=dev),
+                                               mask, values)
+        nkeys = None
+        if keys is not None:
+            nkeys = self.normalize_keys(keys["key_times"],
+                                        torch.as_tensor(keys["key_values"], dtype=torch.float32,
+                                                        device=dev), keys["key_var"])
+        prior = self.make_prior(nkeys) if nkeys is not None else None
+        net = self.ema.module
+        feats = nkeys if self.uses_key_features() else None
+
+        def denoise(x, i):
+            return net(x, i, feats)
+
+        out = self.diffusion.p_sample_loop(
+            denoise, prior, n=n, shape=(h, mask.shape[-1]), generator=generator,
+            clip=self.clip, inpaint=self.inpainter(mask, values),
+            guide=self.make_guide(conditions), return_chain=return_chain, device=dev)
+        x, chain = out if return_chain else (out, None)
+        world = self.normalizer.inverse(x)
+        return {"traj": world[..., :d], "extra": world[..., d:] if self.extra else None,
+                "chain": None if chain is None else self.normalizer.inverse(chain)[..., :d]}
+
+
+def _as_cfg(node):
+    from omegaconf import OmegaConf
+
+    return OmegaConf.create(node)

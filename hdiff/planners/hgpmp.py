@@ -1,0 +1,59 @@
+"""Hierarchical GPMP (ours): the lower level diffuses under N(ξ, K) from the GP posterior.
+
+(ξ, K) = GP posterior of a constant-velocity prior given the key states (Y, C, K_y)
+(eqs. 8–9), built in the normaliser's coordinates (K → D K D); training uses the
+Mahalanobis loss (eq. 16) with perturbed keys (Alg. 2), sampling starts at N(ξ, K) and
+steps with N(μ_θ, β̃ K) (Alg. 3).  Ablation switches in ``conf/method/hgpmp.yaml``:
+``structured_noise: false`` corrupts with N(0, I) instead (conditioning only);
+``key_cond: false`` drops the key features from the denoiser.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hdiff.gp import GPPrior, condition_batch
+from hdiff.planners.base import LowerPlanner
+from hdiff.planners.registry import register_planner
+
+MOTION_MODELS = {"constant_velocity": GPPrior.constant_velocity,
+                 "constant_acceleration": GPPrior.constant_acceleration}
+
+
+@register_planner("hgpmp")
+class HierarchicalGPMP(LowerPlanner):
+    needs_upper = True
+
+    def __init__(self, config):
+        super().__init__(config)
+        gp = config["method"]["gp"]
+        if gp["model"] not in MOTION_MODELS:
+            raise ValueError(f"unknown GP motion model {gp['model']!r}; choose one of "
+                             f"{sorted(MOTION_MODELS)}.")
+        build = MOTION_MODELS[gp["model"]]
+        task = self.task
+        world = build(task.horizon, task.dof, task.dt, qc=config["stats"]["qc"],
+                      start_cov=gp["start_cov"])
+        a = self.normalizer.scale.double().numpy()
+        b = self.normalizer.shift.double().numpy()
+        if a.size > world.d or a.size % task.dof:
+            raise ValueError(f"the {gp['model']} prior has state dims {world.d} but the task's "
+                             f"trajectory has {a.size}; it must hold whole derivative orders.")
+        self.keep = a.size  # trajectory dims; the prior's further orders are marginalised
+        rest = (world.d - a.size) // task.dof
+        a = np.concatenate([a] + [a[: task.dof]] * rest)
+        b = np.concatenate([b, np.zeros(rest * task.dof)])
+        self.base_prior = world.affine(a, b)
+
+    def uses_key_features(self) -> bool:
+        return bool(self.config["method"].get("key_cond", True))
+
+    def make_prior(self, keys):
+        if not self.config["method"].get("structured_noise", True):
+            return None
+        batch = condition_batch(self.base_prior, keys["times"].cpu(),
+                                keys["values"].detach().double().cpu(), keys["var"],
+                                dims=self.task.key_dims)
+        if self.keep < self.base_prior.d:
+            return batch.map(lambda p: p.positions(self.keep))
+        return batch

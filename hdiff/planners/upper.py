@@ -1,0 +1,98 @@
+"""The upper level (Alg. 1): an isotropic DDPM over the task's key-state target.
+
+Maze2D: the waypoints Y at fixed times C, shape (n_wp, 4); KUKA: the contact-flag
+trajectory (H,), from which C comes.  The denoiser is a small temporal UNet over the
+target's leading axis, conditioned through an MLP on the task vector ``upper_cond``
+(start and goal; initial joints and blocks).  Always N(0, I) noise (paper Sec. V-B).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import lightning as L
+import numpy as np
+import torch
+from torch import nn
+
+from hdiff.diffusion import StructuredDiffusion
+from hdiff.nets import EMA, MLP, build_unet
+from hdiff.planners.normalizer import MinMaxNormalizer
+from hdiff.tasks import Task, get_task
+
+
+def as_sequence(target: torch.Tensor) -> torch.Tensor:
+    """(B, L) → (B, L, 1); (B, L, c) unchanged."""
+    return target.unsqueeze(-1) if target.ndim == 2 else target
+
+
+class UpperDenoiser(nn.Module):
+    def __init__(self, unet: nn.Module, cond: MLP):
+        super().__init__()
+        self.unet, self.cond = unet, cond
+
+    def forward(self, x, i, cond):
+        return self.unet(x, i, self.cond(cond))
+
+
+class UpperPlanner(L.LightningModule):
+    name = "upper"
+
+    def __init__(self, config: dict[str, Any]):
+        super().__init__()
+        self.save_hyperparameters({"config": config})
+        self.config = config
+        from omegaconf import OmegaConf
+
+        self.task: Task = get_task(OmegaConf.create(config["task"]))
+        model, stats = config["model"], config["stats"]
+        # per channel of the target sequence (waypoint dims; the flag)
+        self.target_norm = MinMaxNormalizer(stats["upper_min"], stats["upper_max"])
+        self.cond_norm = MinMaxNormalizer(stats["cond_min"], stats["cond_max"], eps=1e-2)
+        self.target_shape = tuple(stats["upper_shape"])
+        channels = self.target_shape[-1] if len(self.target_shape) == 2 else 1
+        cond = MLP(len(stats["cond_min"]), model["cond_dim"], hidden=model["cond_hidden"])
+        unet = build_unet(model["unet"], transition_dim=channels, cond_dim=model["cond_dim"])
+        unet.check_horizon(self.target_shape[0])
+        self.denoiser = UpperDenoiser(unet, cond)
+        self.diffusion = StructuredDiffusion(model["n_steps"], model.get("schedule", "cosine"),
+                                             prediction=model.get("prediction", "eps"))
+        ema = config["optim"]["ema"]
+        self.ema = EMA(self.denoiser, decay=ema["decay"], update_every=ema["every"],
+                       start_step=ema["start"])
+
+    def training_step(self, batch: dict[str, torch.Tensor], _idx: int) -> torch.Tensor:
+        x0 = self.target_norm(as_sequence(batch["upper_target"]))
+        cond = self.cond_norm(batch["upper_cond"])
+        n = x0.shape[0]
+        i = torch.randint(1, self.diffusion.n_steps + 1, (n,), device=x0.device)
+        noise = torch.randn_like(x0)
+        x_i = self.diffusion.q_sample(x0, i, None, noise=noise)
+        loss = self.diffusion.loss(self.denoiser(x_i, i, cond), x0, i, None, noise=noise).mean()
+        if not torch.isfinite(loss):
+            raise FloatingPointError(f"non-finite upper-level loss at step {self.global_step}; "
+                                     "lower the learning rate or check the dataset.")
+        self.log("upper/loss", loss, prog_bar=True)
+        return loss
+
+    def on_train_batch_end(self, *_args) -> None:
+        self.ema.update(self.denoiser, self.global_step)
+
+    def configure_optimizers(self):
+        return torch.optim.Adam(self.denoiser.parameters(), lr=self.config["optim"]["lr"])
+
+    @torch.no_grad()
+    def sample(self, upper_cond: np.ndarray, generator: torch.Generator | None = None
+               ) -> np.ndarray:
+        """Upper-level targets in world units, shape (B, *target_shape)."""
+        cond = self.cond_norm(torch.as_tensor(upper_cond, dtype=torch.float32,
+                                              device=self.device))
+        n = cond.shape[0]
+        length = self.target_shape[0]
+        channels = self.target_shape[-1] if len(self.target_shape) == 2 else 1
+        net = self.ema.module
+        x = self.diffusion.p_sample_loop(lambda x, i: net(x, i, cond), None, n=n,
+                                         shape=(length, channels), generator=generator,
+                                         clip=1.0, device=self.device)
+        world = self.target_norm.inverse(x)
+        return world.reshape((n, *self.target_shape)).cpu().numpy()

@@ -1,0 +1,99 @@
+"""Parallel, deterministic generation of the KUKA demonstration set.
+
+Attempt k draws everything from ``numpy.random.default_rng([seed, k])`` in a freshly
+restored pybullet world, and the first ``n_demos`` valid attempts in index order are kept,
+so the result depends on ``seed`` only (not on the number of workers).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from collections import Counter
+from collections.abc import Iterator
+from contextlib import closing
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from hdiff.tasks.kuka import storage
+from hdiff.tasks.kuka.demos import DemoConfig, make_demo
+from hdiff.tasks.kuka.scene import Scene
+
+_SCENE: Scene | None = None
+_CFG: DemoConfig | None = None
+
+
+def _init_worker(cfg: DemoConfig) -> None:
+    global _SCENE, _CFG
+    _CFG = cfg
+    _SCENE = Scene(cfg.dt, cfg.substeps, cfg.settle_steps)
+
+
+def _attempt(job: tuple[int, int]) -> tuple[int, dict | None, str]:
+    seed, k = job
+    demo, reason = make_demo(_SCENE, np.random.default_rng([seed, k]), _CFG)
+    return k, demo, reason
+
+
+def _attempts(cfg: DemoConfig, seed: int, workers: int, batch: int
+              ) -> Iterator[tuple[int, dict | None, str]]:
+    """Attempt results in index order, computed ``batch`` attempts at a time."""
+    if workers <= 1:
+        _init_worker(cfg)
+        k = 0
+        while True:
+            yield _attempt((seed, k))
+            k += 1
+    with mp.get_context("fork").Pool(workers, _init_worker, (cfg,)) as pool:
+        start = 0
+        while True:
+            jobs = [(seed, k) for k in range(start, start + batch)]
+            yield from pool.imap(_attempt, jobs, chunksize=max(1, batch // (4 * workers)))
+            start += batch
+
+
+def generate(cfg: DemoConfig, n_demos: int, seed: int, workers: int | None = None,
+             progress: bool = True, max_attempt_factor: int = 20
+             ) -> tuple[dict[str, np.ndarray], dict]:
+    """The first ``n_demos`` valid demos (stacked arrays, see :mod:`storage`) and stats."""
+    if n_demos < 1:
+        raise ValueError(f"n_demos={n_demos}; ask for at least one demo (n_demos=2000)")
+    workers = (os.cpu_count() or 1) if workers is None else int(workers)
+    batch = int(min(256, max(8 * workers, 1.5 * n_demos)))
+    demos: list[dict] = []
+    attempts: list[int] = []
+    reasons: Counter[str] = Counter()
+    bar = tqdm(total=n_demos, desc="kuka demos", unit="demo", disable=not progress)
+    with closing(_attempts(cfg, seed, workers, batch)) as results:
+        for k, demo, reason in results:
+            reasons[reason] += 1
+            if demo is not None:
+                demos.append(demo)
+                attempts.append(k)
+                bar.update(1)
+            if len(demos) == n_demos:
+                break
+            if k + 1 >= max_attempt_factor * n_demos:
+                raise ValueError(f"only {len(demos)} valid demos in {k + 1} attempts "
+                                 f"({dict(reasons)}); loosen the datagen settings in "
+                                 "conf/task/kuka_stack.yaml")
+    bar.close()
+    arrays = {key: np.stack([d[key] for d in demos]) for key in demos[0]}
+    arrays["attempt"] = np.array(attempts, dtype=np.int64)
+    for key in ("joints", "block_poses", "final_poses"):
+        arrays[key] = arrays[key].astype(np.float32)
+    arrays["flags"] = arrays["flags"].astype(np.uint8)
+    n_att = sum(reasons.values())
+    stats = {"n_demos": n_demos, "n_attempts": n_att, "acceptance": n_demos / n_att,
+             "reasons": dict(reasons), "generator": asdict(cfg), "seed": seed}
+    return arrays, stats
+
+
+def generate_to(path: Path, name: str, cfg: DemoConfig, n_demos: int, seed: int,
+                workers: int | None = None, progress: bool = True) -> Path:
+    """Generate and write the dataset folder ``path``; returns it."""
+    arrays, stats = generate(cfg, n_demos, seed, workers, progress)
+    return storage.write(path, arrays, {"task": name, **stats})

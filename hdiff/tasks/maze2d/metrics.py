@@ -1,0 +1,102 @@
+"""Maze2D metrics of a ``plans`` dict (paper Sec. V-C) and the closed-loop evaluation.
+
+* success: |p_{H-1} - goal| <= goal tolerance (0.5) and the swept ball (radius 0.1) never
+  penetrates a wall by more than ``collision_tolerance``.  The polyline of positions is
+  checked every ``check_spacing`` = 0.005 world units (:func:`geometry.densify`), so a plan
+  cannot cut a corner between two states by more than 0.0025 unnoticed.
+* roughness (AR): mean ||p_{t+1} - p_t|| (world units per step).
+* velocity_mae: mean over plans, steps and both axes of |v_t - (p_{t+1} - p_t) / dt|,
+  in world units per second (dt = 0.01; v_t is the plan's velocity channel).
+* closed loop: the plan is tracked in the MuJoCo PointMaze with Diffuser's controller
+  a_t = (p*_{t+1} - p_t) + (v*_{t+1} - v_t) (beyond the plan: its last position at rest)
+  for D4RL's episode length (300 / 600 / 800); the return R counts the steps ending within
+  0.5 of the goal, the D4RL-normalised score is 100 (R - min) / (max - min).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hdiff.tasks.maze2d.geometry import densify, penetration
+from hdiff.tasks.maze2d.layouts import MAX_EPISODE_STEPS, REF_SCORES, Maze
+from hdiff.tasks.maze2d.physics import BALL_RADIUS, DT, PointMass
+
+GOAL_TOLERANCE = 0.5
+COLLISION_TOLERANCE = 0.0
+CHECK_SPACING = 0.005
+
+
+def maze_of(plans: dict[str, np.ndarray]) -> Maze:
+    if "maze" not in plans:
+        raise ValueError("plans has no 'maze' entry; build it with Maze2DTask.make_plans")
+    return Maze(str(np.asarray(plans["maze"]).item()))
+
+
+def max_penetration(maze: Maze, positions: np.ndarray, spacing: float = CHECK_SPACING,
+                    radius: float = BALL_RADIUS) -> np.ndarray:
+    """(B,) deepest wall penetration of the swept ball along each (H, 2) path."""
+    return np.array([penetration(maze, densify(p, spacing), radius).max() for p in positions])
+
+
+def success(plans: dict[str, np.ndarray], goal_tolerance: float = GOAL_TOLERANCE,
+            collision_tolerance: float = COLLISION_TOLERANCE) -> np.ndarray:
+    """(B,) bool: goal reached and collision-free."""
+    pos = np.asarray(plans["positions"], dtype=np.float64)
+    at_goal = np.linalg.norm(pos[:, -1] - plans["goals"], axis=-1) <= goal_tolerance
+    free = max_penetration(maze_of(plans), pos) <= collision_tolerance
+    return at_goal & free
+
+
+def run_closed_loop(plans: dict[str, np.ndarray], goal_tolerance: float = GOAL_TOLERANCE,
+                n_steps: int | None = None) -> dict[str, np.ndarray]:
+    """Track every plan from its start state; per plan ``return``, ``final_distance``,
+    ``success`` (final distance within tolerance) and ``normalized_score``."""
+    maze = maze_of(plans)
+    n_steps = n_steps or MAX_EPISODE_STEPS[maze.name]
+    ball = PointMass(maze)
+    pos, vel = np.asarray(plans["positions"]), np.asarray(plans["velocities"])
+    goals = np.asarray(plans["goals"], dtype=np.float64)
+    returns, final = np.zeros(len(pos)), np.zeros(len(pos))
+    for b in range(len(pos)):
+        target = np.concatenate([pos[b], vel[b]], axis=-1).astype(np.float64)
+        target = np.vstack([target[1:], np.r_[target[-1, :2], 0.0, 0.0]])
+        state = ball.reset(np.asarray(plans["starts"][b], dtype=np.float64))
+        for t in range(n_steps):
+            w = target[min(t, len(target) - 1)]
+            state = ball.step((w[:2] - state[:2]) + (w[2:] - state[2:]))
+            returns[b] += np.linalg.norm(state[:2] - goals[b]) <= GOAL_TOLERANCE
+        final[b] = np.linalg.norm(state[:2] - goals[b])
+    lo, hi = REF_SCORES[maze.name]
+    return {"return": returns, "final_distance": final, "success": final <= goal_tolerance,
+            "normalized_score": 100.0 * (returns - lo) / (hi - lo)}
+
+
+def score(plans: dict[str, np.ndarray], goal_tolerance: float = GOAL_TOLERANCE,
+          collision_tolerance: float = COLLISION_TOLERANCE, closed_loop: bool = False,
+          dataset_roughness: float | None = None) -> dict[str, float]:
+    """Metrics of a ``plans.npz`` dict (see the module docstring)."""
+    pos = np.asarray(plans["positions"], dtype=np.float64)
+    vel = np.asarray(plans["velocities"], dtype=np.float64)
+    maze = maze_of(plans)
+    dist = np.linalg.norm(pos[:, -1] - plans["goals"], axis=-1)
+    pen = max_penetration(maze, pos)
+    ok = (dist <= goal_tolerance) & (pen <= collision_tolerance)
+    fd = np.diff(pos, axis=1) / DT
+    out = {
+        "success_rate": float(ok.mean()),
+        "n_success": float(ok.sum()),
+        "goal_rate": float((dist <= goal_tolerance).mean()),
+        "collision_rate": float((pen > collision_tolerance).mean()),
+        "final_distance": float(dist.mean()),
+        "max_penetration": float(pen.max()),
+        "roughness": float(np.linalg.norm(np.diff(pos, axis=1), axis=-1).mean()),
+        "velocity_mae": float(np.abs(vel[:, :-1] - fd).mean()),
+    }
+    if dataset_roughness is not None:
+        out["dataset_roughness"] = float(dataset_roughness)
+    if closed_loop:
+        cl = run_closed_loop(plans, goal_tolerance)
+        out["closed_loop_success_rate"] = float(cl["success"].mean())
+        out["closed_loop_return"] = float(cl["return"].mean())
+        out["normalized_score"] = float(cl["normalized_score"].mean())
+    return out

@@ -1,0 +1,178 @@
+"""End to end at experiment=smoke: every planner trains, plans and lands in a real sqlite
+MLflow store with its metrics and artifacts; resume, equivalences and config errors."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from mlflow import MlflowClient
+
+from hdiff.cli import CONF_DIR
+from hdiff.pipeline.train import run_training
+from hdiff.planners import PLANNERS, planner_class
+from hdiff.planners.stats import sample_items
+from hdiff.tracking import rrd_entities
+
+os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+METHODS = ["diffuser", "diffuser_keycond", "edmp", "hgpmp"]
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory):
+    root = tmp_path_factory.mktemp("pipeline")
+    return root
+
+
+def make_cfg(workdir: Path, *overrides: str, task: str = "maze2d_umaze"):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose("train", overrides=[
+            f"task={task}", "experiment=smoke", f"data_dir={workdir / 'data'}",
+            f"tracking_uri=sqlite:///{workdir / 'mlflow.db'}", f"runs_dir={workdir / 'runs'}",
+            "progress_bar=false", *overrides])
+
+
+@pytest.fixture(scope="module")
+def trained(workdir):
+    """All four methods trained once on the same smoke dataset and store."""
+    return {m: run_training(make_cfg(workdir, f"method={m}")) for m in METHODS}
+
+
+def test_registry_holds_the_four_methods():
+    assert set(METHODS) <= set(PLANNERS)
+    with pytest.raises(ValueError, match="unknown method"):
+        planner_class("nope")
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_method_trains_plans_and_is_tracked(workdir, trained, method):
+    out = trained[method]
+    mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
+    train_run = mlc.get_run(out["train_run_id"])
+    assert train_run.info.status == "FINISHED"
+    assert train_run.data.tags["hdiff.method"] == method
+    assert train_run.data.tags["hdiff.eval_run"] == out["eval_run_id"]
+    steps = [m.step for m in mlc.get_metric_history(out["train_run_id"], "train/loss")]
+    assert steps and max(steps) <= 6 and len(steps) == len(set(steps))
+    curve = mlc.get_metric_history(out["train_run_id"], "eval/success_rate")
+    assert {m.step for m in curve} >= {3, 6}
+    ev = mlc.get_run(out["eval_run_id"])
+    assert ev.data.tags["mlflow.parentRunId"] == out["train_run_id"]
+    for key in ("eval/success_rate", "eval/roughness", "eval/dataset_roughness",
+                "eval/velocity_mae", "eval/plan_seconds"):
+        assert key in ev.data.metrics, key
+    assert 0.0 <= ev.data.metrics["eval/success_rate"] <= 1.0
+    names = {a.path for a in mlc.list_artifacts(out["eval_run_id"])}
+    assert {"plans.npz", "plans.png", "rollouts.rrd"} <= names
+    plans = np.load(Path(out["out_dir"]) / "plans.npz")
+    assert plans["positions"].shape == (3, 128, 2) and plans["velocities"].shape == (3, 128, 2)
+    assert np.abs(plans["positions"]).max() < 3.0  # world units, inside the umaze
+    entities = rrd_entities(Path(out["out_dir"]) / "rollouts.rrd")
+    assert any(e.startswith("/denoising") for e in entities)
+    assert any(e.startswith("/plans") for e in entities)
+    if method in ("diffuser_keycond", "hgpmp"):
+        assert out["upper_run_id"] is not None
+
+
+def test_upper_level_is_shared_between_keycond_and_hgpmp(trained):
+    assert trained["diffuser_keycond"]["upper_run_id"] == trained["hgpmp"]["upper_run_id"]
+
+
+def test_resume_continues_the_step_count(workdir):
+    import lightning as L
+
+    class Interrupt(L.Callback):
+        def on_train_batch_end(self, trainer, *_args):
+            if trainer.global_step == 4:
+                raise KeyboardInterrupt
+
+    from hdiff.pipeline import train as train_mod
+
+    cfg = make_cfg(workdir, "method=diffuser", "seed=7", "experiment.eval.final_tasks=0")
+    original = train_mod._progress
+    train_mod._progress = lambda _cfg: False
+    real_fit = L.Trainer.fit
+
+    def fit_with_interrupt(self, *args, **kwargs):
+        self.callbacks.append(Interrupt())
+        return real_fit(self, *args, **kwargs)
+
+    L.Trainer.fit = fit_with_interrupt
+    try:
+        with pytest.raises(SystemExit):
+            run_training(cfg)
+    finally:
+        L.Trainer.fit = real_fit
+        train_mod._progress = original
+    out = run_training(make_cfg(workdir, "method=diffuser", "seed=7", "resume=true",
+                                "experiment.eval.final_tasks=0"))
+    mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
+    run = mlc.get_run(out["train_run_id"])
+    assert run.info.status == "FINISHED"
+    steps = [m.step for m in mlc.get_metric_history(out["train_run_id"], "train/loss")]
+    assert len(steps) == len(set(steps)) and max(steps) == 5  # steps 0..5 of 6, once each
+    ckpt = torch.load(Path(workdir / "runs" / out["train_run_id"] / "checkpoints" / "last.ckpt"),
+                      weights_only=False, map_location="cpu")
+    assert ckpt["global_step"] == 6
+
+
+def test_hgpmp_without_structure_is_the_isotropic_ddpm(workdir, trained):
+    from omegaconf import OmegaConf
+
+    from hdiff.pipeline.config import lower_config
+    from hdiff.planners.stats import dataset_stats
+    from hdiff.tasks import get_task
+
+    cfg_h = make_cfg(workdir, "method=hgpmp", "method.structured_noise=false",
+                     "method.key_cond=false", "method.perturb=false")
+    cfg_d = make_cfg(workdir, "method=diffuser", "method.inpaint=false")
+    task = get_task(cfg_h.task)
+    data = task.dataset(Path(cfg_h.data_dir))
+    stats = dataset_stats(task, data, OmegaConf.to_container(cfg_h.method), n=64)
+    stats["dataset_roughness"] = 0.0
+    h = planner_class("hgpmp")(lower_config(cfg_h, stats))
+    d = planner_class("diffuser")(lower_config(cfg_d, stats))
+    d.denoiser.load_state_dict(h.denoiser.state_dict())
+    batch = {k: torch.as_tensor(v) for k, v in sample_items(data, 8, 0).items()}
+    torch.manual_seed(0)
+    loss_h = h.training_step(batch, 0)
+    torch.manual_seed(0)
+    loss_d = d.training_step(batch, 0)
+    assert torch.allclose(loss_h, loss_d)
+    cond = task.eval_conditions(2, 0)
+    keys = {"key_times": np.zeros((2, 1), np.int64), "key_values": np.zeros((2, 1, 4)),
+            "key_var": np.ones((2, 1, 4))}
+    d.ema.module.load_state_dict(h.ema.module.state_dict())
+    plan_h = h.plan(cond, keys, torch.Generator().manual_seed(1))["traj"]
+    plan_d = d.plan(cond, None, torch.Generator().manual_seed(1))["traj"]
+    assert torch.allclose(plan_h, plan_d)
+
+
+@pytest.mark.parametrize(("overrides", "match"), [
+    (["task.horizon=130"], "divisible"),
+    (["method=hgpmp", "method.ky_scale=-1"], "ky_scale"),
+    (["method=hgpmp", "method.gp.qc=-2"], "qc"),
+])
+def test_bad_config_fails_before_training(workdir, overrides, match):
+    with pytest.raises(ValueError, match=match):
+        run_training(make_cfg(workdir, *overrides))
+
+
+def test_unknown_method_or_task_is_a_clear_error(workdir):
+    from hydra.errors import MissingConfigException
+
+    with pytest.raises(MissingConfigException, match="method"):
+        make_cfg(workdir, "method=nope")
+    with pytest.raises(MissingConfigException, match="task"):
+        make_cfg(workdir, task="nope")
+
+
+def test_checkpoint_of_another_task_is_refused(trained):
+    from hdiff.planners import checkpoints
+
+    with pytest.raises(ValueError, match="trained on task"):
+        checkpoints.load(Path(trained["diffuser"]["model"]), expect_task="kuka_stack")

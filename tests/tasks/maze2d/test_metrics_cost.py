@@ -1,0 +1,124 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from hdiff.tasks.maze2d.cost import collision_cost
+from hdiff.tasks.maze2d.geometry import densify, penetration, wall_distance
+from hdiff.tasks.maze2d.layouts import Maze
+from hdiff.tasks.maze2d.metrics import score, success
+
+UMAZE = Maze("umaze")
+
+
+def plans_of(positions: np.ndarray, goal: np.ndarray, maze: str = "umaze") -> dict:
+    pos = np.asarray(positions, dtype=np.float64)[None]
+    vel = np.gradient(pos, 0.01, axis=1)
+    return {"positions": pos, "velocities": vel, "starts": np.c_[pos[:, 0], vel[:, 0]],
+            "goals": np.asarray(goal, dtype=np.float64)[None], "maze": np.array(maze)}
+
+
+def line(a, b, n: int = 128) -> np.ndarray:
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    return (1 - s) * np.asarray(a, float) + s * np.asarray(b, float)
+
+
+def smoothed_bfs_path(maze: Maze, start, goal, n: int = 256) -> np.ndarray:
+    cells = maze.bfs_path(start, goal)
+    pts = maze.cell_to_xy(np.array(cells))
+    dense = np.concatenate([line(a, b, 40)[:-1] for a, b in zip(pts[:-1], pts[1:], strict=True)]
+                           + [pts[-1:]])
+    kernel = np.ones(15) / 15                     # moving average cuts corners inside the cells
+    padded = np.pad(dense, ((7, 7), (0, 0)), mode="edge")
+    smooth = np.stack([np.convolve(padded[:, d], kernel, "valid") for d in range(2)], -1)
+    idx = np.linspace(0, len(smooth) - 1, n)
+    return np.stack([np.interp(idx, np.arange(len(smooth)), smooth[:, d]) for d in range(2)], -1)
+
+
+def test_wall_distance_known_values():
+    # umaze: row 2 = "###O#"; cell (1, 1) is free, centred at (-1, 1); wall (2, 1) below it
+    np.testing.assert_allclose(wall_distance(UMAZE, np.array([[-1.0, 1.0]])), [0.5])
+    np.testing.assert_allclose(wall_distance(UMAZE, np.array([[-1.0, 0.6]])), [0.1])
+    # inside the wall square (2, 1) centred at (-1, 0), 0.3 from its top edge
+    np.testing.assert_allclose(wall_distance(UMAZE, np.array([[-1.0, 0.2]])), [-0.3])
+    # corner of wall (2, 2) at (0.5, 0.5) seen diagonally from the free cell (1, 3)
+    np.testing.assert_allclose(wall_distance(UMAZE, np.array([[0.6, 0.6]])), [np.sqrt(0.02)])
+
+
+def test_straight_line_through_a_wall_fails():
+    plans = plans_of(line((-1.0, 1.0), (-1.0, -1.0)), (-1.0, -1.0))
+    assert not success(plans)[0]
+    assert score(plans)["collision_rate"] == 1.0
+
+
+def test_smoothed_bfs_path_succeeds():
+    path = smoothed_bfs_path(UMAZE, (1, 1), (3, 1))
+    plans = plans_of(path, path[-1])
+    assert success(plans)[0]
+    large = Maze("large")
+    path = smoothed_bfs_path(large, (1, 1), (7, 9), n=384)
+    assert success(plans_of(path, path[-1] + [0.3, 0.3], "large"))[0]
+
+
+def test_corner_graze_between_samples_fails():
+    # the two samples lie 0.4 from the wall square of umaze's cell (2, 2), but the segment
+    # between them passes 0.07 from its corner (0.5, 0.5): the ball (r = 0.1) clips it
+    a, b = np.array([0.2, 0.9]), np.array([0.9, 0.2])
+    assert penetration(UMAZE, np.stack([a, b])).max() == 0.0
+    path = np.concatenate([line((-1.0, 1.0), a, 64), line(b, (1.0, -0.2), 64)])
+    assert np.linalg.norm(np.diff(path, axis=0), axis=-1).max() > 0.8
+    plans = plans_of(path, path[-1])
+    assert np.linalg.norm(plans["positions"][0, -1] - plans["goals"][0]) == 0.0
+    assert not success(plans)[0]
+    mid = 0.5 * (a + b)
+    assert penetration(UMAZE, mid[None])[0] > 0.0
+
+
+def test_ending_short_of_the_goal_fails_and_tolerance_counts():
+    path = smoothed_bfs_path(UMAZE, (1, 1), (3, 1))
+    goal_far = path[-1] + np.array([0.6, 0.0])
+    goal_near = path[-1] + np.array([0.45, 0.0])
+    assert not success(plans_of(path, goal_far))[0]
+    assert success(plans_of(path, goal_near))[0]
+    assert success(plans_of(path, goal_far), goal_tolerance=0.7)[0]
+
+
+def test_roughness_and_velocity_mae_known_answers():
+    pos = line((-1.0, 1.0), (1.0, 1.0), 101)            # steps of 0.02 along x
+    plans = plans_of(pos, pos[-1])
+    plans["velocities"] = np.zeros_like(plans["positions"])
+    plans["velocities"][..., 0] = 1.0                   # finite difference says 2.0 units/s
+    m = score(plans)
+    assert m["roughness"] == pytest.approx(0.02)
+    assert m["velocity_mae"] == pytest.approx(0.5)      # |1 - 2| on x, 0 on y, averaged
+    assert m["success_rate"] == 1.0
+
+
+def test_densify_bounds_spacing():
+    pts = densify(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.5]]), 0.01)
+    assert np.linalg.norm(np.diff(pts, axis=0), axis=-1).max() <= 0.01 + 1e-12
+    np.testing.assert_allclose(pts[[0, -1]], [[0.0, 0.0], [1.0, 0.5]])
+
+
+def test_cost_matches_penetration_and_is_zero_in_free_space():
+    pos = np.array([[-1.0, 0.65], [-0.5, 0.55], [0.0, 0.62], [0.5, 0.97]])
+    traj = torch.tensor(np.c_[pos, np.zeros_like(pos)])[None]
+    mids = 0.5 * (pos[1:] + pos[:-1])
+    expected = penetration(UMAZE, np.concatenate([pos, mids])).sum()
+    assert collision_cost(UMAZE, traj).item() == pytest.approx(expected)
+    free = torch.tensor(np.c_[line((-1.0, 1.0), (1.0, 1.0), 20), np.zeros((20, 2))])[None]
+    assert collision_cost(UMAZE, free).item() == 0.0
+
+
+def test_cost_gradcheck():
+    # states and midpoints stay >= 0.005 away from the kinks of relu and of the box distance
+    pos = np.array([[-1.0, 0.66], [-0.42, 0.57], [0.3, 0.55], [0.58, 0.35], [0.56, 0.1],
+                    [0.61, -0.3]])
+    traj = torch.tensor(np.c_[pos, np.zeros_like(pos)], dtype=torch.float64)[None]
+    traj.requires_grad_(True)
+    assert collision_cost(UMAZE, traj).item() > 0.0
+    assert torch.autograd.gradcheck(lambda t: collision_cost(UMAZE, t), (traj,), eps=1e-6,
+                                    atol=1e-6)
+    grad, = torch.autograd.grad(collision_cost(UMAZE, traj).sum(), traj)
+    assert grad[0, 2, 1] < 0                  # above the wall top y = 0.5: descent lifts it
