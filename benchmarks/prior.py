@@ -14,7 +14,7 @@ import scipy.linalg as sl
 import torch
 
 from hdiff.gp import FactorCache, GPPrior
-from hdiff.gp.dynamics import constant_velocity_template, kron_dof
+from hdiff.gp.dense import cv_matrices
 
 
 def median_time(fn, repeats: int) -> float:
@@ -54,31 +54,26 @@ def ours_condition(prior, h, d, cache_hit: bool):
 
 
 def dense_condition(h, dof, dt):
-    """Dense K̃ by recursion, eqs. (8)-(9) with a dense Cholesky, then chol(K) for sampling."""
+    """The dense reference, all in BLAS: K̃ = A⁻¹ blkdiag(K0, Q, …) A⁻ᵀ (A = I − sub-diag Φ),
+    eqs. (8)-(9) with a dense Cholesky of C K̃ Cᵀ + K_y, then chol(K) for sampling."""
     d = 2 * dof
     times, vals = key_states(h, d)
-    phi1, q1, _ = constant_velocity_template(dt)
-    phi, q = np.kron(phi1, np.eye(dof)), kron_dof(q1, np.ones(dof))
+    phi, q = cv_matrices(dof, dt, 1.0)
     rows = (times[:, None] * d + np.arange(d)).ravel()
+    n = h * d
 
     def run():
-        covs = [np.eye(d)]
-        for _ in range(1, h):
-            covs.append(phi @ covs[-1] @ phi.T + q)
-        k = np.zeros((h * d, h * d))
-        for t in range(h):
-            blk = covs[t]
-            for s in range(t, h):
-                k[s * d:(s + 1) * d, t * d:(t + 1) * d] = blk
-                blk = phi @ blk
-        k = np.tril(k) + np.tril(k, -1).T
+        a = np.eye(n)
+        for t in range(1, h):
+            a[t * d:(t + 1) * d, (t - 1) * d:t * d] = -phi
+        w = sl.block_diag(np.eye(d), *([q] * (h - 1)))
+        a_inv = sl.solve_triangular(a, np.eye(n), lower=True)
+        k = a_inv @ w @ a_inv.T
         kc = k[:, rows]
-        s_mat = kc[rows] + 1e-4 * np.eye(len(rows))
-        fac = sl.cho_factor(s_mat)
+        fac = sl.cho_factor(kc[rows] + 1e-4 * np.eye(len(rows)))
         gain = sl.cho_solve(fac, kc.T).T
         mean = gain @ vals.reshape(-1)
-        post = k - gain @ kc.T
-        return mean, np.linalg.cholesky(post + 1e-12 * np.eye(h * d))
+        return mean, np.linalg.cholesky(k - gain @ kc.T + 1e-12 * np.eye(n))
 
     return run
 

@@ -3,6 +3,7 @@ defaults:
   - task: maze2d_umaze
   - method: hgpmp
   - experiment: cpu
+  - ablation: none          # conf/ablation/*: one-factor variations of hgpmp
   - hydra: quiet
   - _self_
 
@@ -13,5 +14,8 @@ mlflow_experiment: hdiff
 runs_dir: runs              # checkpoints and model files: <runs_dir>/<run id>/
 upper_run: null             # reuse an upper level: its run id or planner.pt path
 resume: false               # continue the newest unfinished run of this config
+sweep: null                 # set by sweeps/*.yaml: tags runs and links them to a parent run
 progress_bar: auto          # auto: a RichProgressBar only on a terminal
 device: auto                # Lightning accelerator: auto | cpu | gpu
+devices: 1                  # >1: multi-GPU DDP (on SLURM set tasks_per_node to match)
+strategy: auto              # Lightning strategy, e.g. ddp

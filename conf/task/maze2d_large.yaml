@@ -38,7 +38,6 @@ eval:
   goal_tolerance: 0.5
   collision_tolerance: 0.0 # allowed wall penetration of the ball (radius 0.1)
   closed_loop: false       # also track plans in MuJoCo (closed-loop success, D4RL score)
-eval_seed: ${.eval.seed}   # the same seed, where hdiff.pipeline reads it
 smoke_datagen:             # generate_dataset overrides when experiment=smoke finds no data
   n_steps: 20000
   workers: 1

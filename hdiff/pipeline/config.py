@@ -11,7 +11,7 @@ from hdiff.planners.registry import planner_class
 PREDICTIONS = ("eps", "x0")
 
 
-def validate(cfg: DictConfig) -> None:
+def validate(cfg: DictConfig, task) -> None:
     """Raise ValueError for a config that cannot train, naming the key and the fix."""
     cls = planner_class(cfg.method.kind)
     h = int(cfg.task.horizon)
@@ -27,19 +27,16 @@ def validate(cfg: DictConfig) -> None:
                          f"{method.prediction!r}.")
     if float(method.get("ky_scale", 1.0)) <= 0:
         raise ValueError(f"method.ky_scale must be > 0 (it scales K_y), got {method.ky_scale}.")
-    for name, var in _key_variances(cfg.task):
-        if not var > 0:
-            raise ValueError(f"task.{name} = {var}: key-state variances (K_y) must be > 0; use "
-                             "a small value such as 1e-6 for a near-hard constraint.")
     gp = method.get("gp")
     if gp is not None:
         if gp.qc != "auto" and not all(float(q) > 0 for q in _as_list(gp.qc)):
             raise ValueError(f"method.gp.qc must be 'auto' or positive, got {gp.qc}.")
         if method.get("prediction") == "eps" and method.get("structured_noise", True) and (
-                bool(cfg.task.get("lower_positions_only", False))):
+                task.lower_positions_only or gp.model != "constant_velocity"):
             raise ValueError("eps-prediction needs a square root of K over the diffused dims, "
-                             "which the positions-only prior does not have; set "
-                             "method.prediction=x0 for this task.")
+                             "which a marginalised prior (positions only, or [pos, vel] of "
+                             "a constant-acceleration model) does not have; set "
+                             "method.prediction=x0.")
     if int(cfg.experiment.steps) < 1:
         raise ValueError(f"experiment.steps must be >= 1, got {cfg.experiment.steps}.")
     if cls.needs_upper and cfg.upper_run is None and int(cfg.experiment.upper.steps) < 1:
@@ -48,16 +45,6 @@ def validate(cfg: DictConfig) -> None:
 
 def _as_list(x) -> list:
     return list(x) if OmegaConf.is_list(x) or isinstance(x, list | tuple) else [x]
-
-
-def _key_variances(task: DictConfig):
-    keys = task.get("key_var")
-    if keys is None:
-        return
-    for name, val in keys.items():
-        for v in _as_list(val):
-            if v != "inf":
-                yield f"key_var.{name}", float(v)
 
 
 def _container(node) -> Any:

@@ -6,6 +6,8 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from hdiff.pipeline.sweep import exclusive
+
 
 def load_dataset(task, cfg: DictConfig):
     data_dir = Path(cfg.data_dir)
@@ -15,8 +17,13 @@ def load_dataset(task, cfg: DictConfig):
         smoke = cfg.task.get("smoke_datagen")
         if not cfg.experiment.get("auto_datagen", False) or smoke is None:
             raise
-    print(f"[hdiff] no {cfg.task.name} dataset in {data_dir}: generating a tiny one for "
-          f"experiment={cfg.experiment.name}")
-    data_seed = int(cfg.task.get("dataset", {}).get("seed", 0))  # the data, not the run seed
-    task.generate_dataset(data_dir, data_seed, OmegaConf.to_container(smoke, resolve=True))
+    with exclusive(data_dir / ".locks", f"datagen-{cfg.task.name}"):  # parallel sweep jobs
+        try:
+            return task.dataset(data_dir, "train")
+        except FileNotFoundError:
+            pass
+        print(f"[hdiff] no {cfg.task.name} dataset in {data_dir}: generating a tiny one for "
+              f"experiment={cfg.experiment.name}")
+        data_seed = int(cfg.task.get("dataset", {}).get("seed", 0))  # the data, not the run
+        task.generate_dataset(data_dir, data_seed, OmegaConf.to_container(smoke, resolve=True))
     return task.dataset(data_dir, "train")

@@ -73,7 +73,9 @@ def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks
         experiment_id = parent.info.experiment_id
         tags["mlflow.parentRunId"] = train_run_id
         tags.update({k: v for k, v in parent.data.tags.items()
-                     if k in {f"{TAG}seed", f"{TAG}scale", f"{TAG}upper_run"}})
+                     if k in {f"{TAG}seed", f"{TAG}scale", f"{TAG}upper_run", f"{TAG}sweep",
+                              f"{TAG}ablation"}
+                     or k.startswith(f"{TAG}sweep.")})
     else:
         from hdiff.tracking import get_or_create_experiment
 

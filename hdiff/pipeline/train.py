@@ -13,6 +13,7 @@ import hashlib
 import json
 import sys
 import warnings
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,7 @@ from hdiff.pipeline.callbacks import EvalCallback, LastCheckpoint
 from hdiff.pipeline.config import lower_config, upper_config, validate
 from hdiff.pipeline.data import load_dataset
 from hdiff.pipeline.evaluate_run import evaluate_and_log
+from hdiff.pipeline.sweep import exclusive, sweep_parent
 from hdiff.planners import checkpoints
 from hdiff.planners.registry import planner_class
 from hdiff.planners.stats import dataset_stats
@@ -69,12 +71,22 @@ def _loader(dataset, exp: dict[str, Any]) -> torch.utils.data.DataLoader:
 
 def fit(module, cfg: DictConfig, role: str, dataset, upper_ref: dict | None = None
         ) -> dict[str, str]:
-    """Train ``module`` in its MLflow run (new, resumed or reused); export ``planner.pt``."""
+    """Train ``module`` in its MLflow run (new, resumed or reused); export ``planner.pt``.
+
+    An upper level is trained under an inter-process lock on its identity, so parallel
+    sweep jobs that share it train it once and the others reuse it.
+    """
     exp = OmegaConf.to_container(cfg.experiment, resolve=True)
-    uri = resolve_tracking_uri(cfg.tracking_uri)
-    exp_id = get_or_create_experiment(cfg.mlflow_experiment, uri)
     ident = identity(module.config, role, exp)
     runs_dir = Path(cfg.runs_dir).resolve()
+    lock = exclusive(runs_dir / ".locks", ident) if role == "upper" else nullcontext()
+    with lock:
+        return _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir)
+
+
+def _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir) -> dict[str, str]:
+    uri = resolve_tracking_uri(cfg.tracking_uri)
+    exp_id = get_or_create_experiment(cfg.mlflow_experiment, uri)
     previous = find_run(uri, exp_id, ident)
     if previous is not None and previous.info.status == "FINISHED" and (
             cfg.resume or role == "upper"):
@@ -82,6 +94,8 @@ def fit(module, cfg: DictConfig, role: str, dataset, upper_ref: dict | None = No
         model = runs_dir / run_id / "planner.pt"
         if model.is_file():
             print(f"[hdiff] reusing finished {role} run {run_id}")
+            if cfg.get("sweep"):
+                join_sweep(uri, previous, str(cfg.sweep))
             return {"run_id": run_id, "model": str(model), "reused": True}
     run_id, ckpt = None, None
     if cfg.resume and previous is not None:
@@ -94,6 +108,12 @@ def fit(module, cfg: DictConfig, role: str, dataset, upper_ref: dict | None = No
             f"{TAG}scale": exp["name"], f"{TAG}role": role, f"{TAG}config_hash": ident}
     if upper_ref is not None:
         tags[f"{TAG}upper_run"] = upper_ref["run_id"]
+    if cfg.get("ablation_name", "none") != "none":
+        tags[f"{TAG}ablation"] = str(cfg.ablation_name)
+    if cfg.get("sweep") and run_id is None:
+        name = str(cfg.sweep)
+        tags.update({f"{TAG}sweep": name, f"{TAG}sweep.{name}": "1",
+                     "mlflow.parentRunId": sweep_parent(uri, exp_id, name)})
     logger = ResumingMLFlowLogger(
         experiment_name=cfg.mlflow_experiment, tracking_uri=uri, run_id=run_id,
         run_name=f"{cfg.task.name}/{method}/s{cfg.seed}/{exp['name']}",
@@ -117,7 +137,8 @@ def fit(module, cfg: DictConfig, role: str, dataset, upper_ref: dict | None = No
         max_epochs=-1, logger=logger, callbacks=callbacks, enable_progress_bar=bar,
         log_every_n_steps=int(exp.get("log_every", 50)), num_sanity_val_steps=0,
         limit_val_batches=0, enable_model_summary=False, default_root_dir=str(run_dir),
-        accelerator=cfg.device, devices=1, enable_checkpointing=False)
+        accelerator=cfg.device, devices=cfg.devices, strategy=cfg.strategy,
+        enable_checkpointing=False)
     with warnings.catch_warnings():  # the frozen EMA copy is in eval mode by design
         warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode")
         if ckpt is None:
@@ -127,6 +148,14 @@ def fit(module, cfg: DictConfig, role: str, dataset, upper_ref: dict | None = No
     model = checkpoints.export(module, run_dir / "planner.pt", upper_ref)
     log_file(logger.experiment, run_id, model, "model")
     return {"run_id": run_id, "model": str(model), "reused": False}
+
+
+def join_sweep(uri: str, run, name: str) -> None:
+    """Mark a reused run (and its evaluation) as a member of sweep ``name``."""
+    mlc = client(uri)
+    for run_id in (run.info.run_id, run.data.tags.get(f"{TAG}eval_run")):
+        if run_id:
+            retry_locked(lambda run_id=run_id: mlc.set_tag(run_id, f"{TAG}sweep.{name}", "1"))
 
 
 def _progress(cfg: DictConfig) -> bool:
@@ -153,8 +182,8 @@ def ensure_upper(cfg: DictConfig, task, dataset, stats: dict) -> tuple[dict, Upp
 
 
 def run_training(cfg: DictConfig) -> dict[str, Any]:
-    validate(cfg)
     task = get_task(cfg.task)
+    validate(cfg, task)
     cls = planner_class(cfg.method.kind)
     dataset = load_dataset(task, cfg)
     stats = dataset_stats(task, dataset, OmegaConf.to_container(cfg.method, resolve=True),

@@ -16,15 +16,14 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
-import lightning as L
 import numpy as np
 import torch
 from torch import nn
 
 from hdiff.diffusion import StructuredDiffusion
-from hdiff.nets import EMA, KeyEncoder, build_unet
+from hdiff.nets import KeyEncoder, build_unet
+from hdiff.planners.module import DiffusionModule
 from hdiff.planners.normalizer import MinMaxNormalizer
-from hdiff.tasks import Task, get_task
 
 
 class Denoiser(nn.Module):
@@ -41,7 +40,7 @@ class Denoiser(nn.Module):
         return self.unet(x, i, cond)
 
 
-class LowerPlanner(L.LightningModule):
+class LowerPlanner(DiffusionModule):
     """Base LightningModule of the four planners; see the module docstring."""
 
     #: registry name, set by :func:`hdiff.planners.register_planner`
@@ -52,10 +51,7 @@ class LowerPlanner(L.LightningModule):
     def __init__(self, config: dict[str, Any]):
         """``config``: plain dict with ``task``, ``method``, ``model``, ``optim`` and
         ``stats`` (normaliser bounds and calibrated values); saved as hyperparameters."""
-        super().__init__()
-        self.save_hyperparameters({"config": config})
-        self.config = config
-        self.task: Task = get_task(_as_cfg(config["task"]))
+        super().__init__(config)
         method, model = config["method"], config["model"]
         stats = config["stats"]
         #: channels of ``upper_target`` diffused with the trajectory (Task.single_level_extra)
@@ -79,9 +75,7 @@ class LowerPlanner(L.LightningModule):
                           cond_dim=encoder.out_dim if encoder is not None else 0)
         unet.check_horizon(self.task.horizon)
         self.denoiser = Denoiser(unet, encoder)
-        ema = config["optim"]["ema"]
-        self.ema = EMA(self.denoiser, decay=ema["decay"], update_every=ema["every"],
-                       start_step=ema["start"])
+        self._init_ema()
         self.upper = None  # attached by hdiff.planners.checkpoints.attach_upper
         self._perturb_gen = torch.Generator().manual_seed(int(config.get("seed", 0)))
 
@@ -149,19 +143,8 @@ class LowerPlanner(L.LightningModule):
         out = self.denoiser(x_i, i, keys if self.uses_key_features() else None)
         if inpaint is not None and self.diffusion.prediction == "x0":
             out = inpaint(out)
-        loss = self.diffusion.loss(out, x0, i, prior, noise=noise).mean()
-        if not torch.isfinite(loss):
-            raise FloatingPointError(
-                f"non-finite training loss at step {self.global_step}; the last checkpoint is "
-                "kept. Lower the learning rate or check the dataset for NaNs.")
-        self.log("train/loss", loss, prog_bar=True)
-        return loss
-
-    def on_train_batch_end(self, *_args) -> None:
-        self.ema.update(self.denoiser, self.global_step)
-
-    def configure_optimizers(self):
-        return torch.optim.Adam(self.denoiser.parameters(), lr=self.config["optim"]["lr"])
+        return self._log_loss("train/loss", self.diffusion.loss(out, x0, i, prior, noise=noise)
+                              .mean())
 
     # ---- planning (Alg. 3) -------------------------------------------------------------
     @torch.no_grad()
@@ -198,8 +181,3 @@ class LowerPlanner(L.LightningModule):
         return {"traj": world[..., :d], "extra": world[..., d:] if self.extra else None,
                 "chain": None if chain is None else self.normalizer.inverse(chain)[..., :d]}
 
-
-def _as_cfg(node):
-    from omegaconf import OmegaConf
-
-    return OmegaConf.create(node)

@@ -29,6 +29,10 @@ def dataset_stats(task: Task, dataset, method: dict[str, Any], n: int = 4096,
         raise ValueError("the dataset holds no training windows; generate more data "
                          "(hdiff-datagen) or lower the horizon.")
     s = sample_items(dataset, n, seed)
+    if not np.all(s["key_var"] > 0):
+        raise ValueError("the task's key-state variances K_y must be > 0 (got "
+                         f"{float(s['key_var'].min())}); fix the task config's key variances "
+                         "(1e-6 for a near-hard constraint, inf for an unobserved element).")
     traj, upper = s["traj"], s["upper_target"]
     upper_seq = upper[..., None] if upper.ndim == 2 else upper
     stats: dict[str, Any] = {

@@ -10,15 +10,14 @@ from __future__ import annotations
 
 from typing import Any
 
-import lightning as L
 import numpy as np
 import torch
 from torch import nn
 
 from hdiff.diffusion import StructuredDiffusion
-from hdiff.nets import EMA, MLP, build_unet
+from hdiff.nets import MLP, build_unet
+from hdiff.planners.module import DiffusionModule
 from hdiff.planners.normalizer import MinMaxNormalizer
-from hdiff.tasks import Task, get_task
 
 
 def as_sequence(target: torch.Tensor) -> torch.Tensor:
@@ -35,16 +34,11 @@ class UpperDenoiser(nn.Module):
         return self.unet(x, i, self.cond(cond))
 
 
-class UpperPlanner(L.LightningModule):
+class UpperPlanner(DiffusionModule):
     name = "upper"
 
     def __init__(self, config: dict[str, Any]):
-        super().__init__()
-        self.save_hyperparameters({"config": config})
-        self.config = config
-        from omegaconf import OmegaConf
-
-        self.task: Task = get_task(OmegaConf.create(config["task"]))
+        super().__init__(config)
         model, stats = config["model"], config["stats"]
         # per channel of the target sequence (waypoint dims; the flag)
         self.target_norm = MinMaxNormalizer(stats["upper_min"], stats["upper_max"])
@@ -57,9 +51,7 @@ class UpperPlanner(L.LightningModule):
         self.denoiser = UpperDenoiser(unet, cond)
         self.diffusion = StructuredDiffusion(model["n_steps"], model.get("schedule", "cosine"),
                                              prediction=model.get("prediction", "eps"))
-        ema = config["optim"]["ema"]
-        self.ema = EMA(self.denoiser, decay=ema["decay"], update_every=ema["every"],
-                       start_step=ema["start"])
+        self._init_ema()
 
     def training_step(self, batch: dict[str, torch.Tensor], _idx: int) -> torch.Tensor:
         x0 = self.target_norm(as_sequence(batch["upper_target"]))
@@ -68,18 +60,8 @@ class UpperPlanner(L.LightningModule):
         i = torch.randint(1, self.diffusion.n_steps + 1, (n,), device=x0.device)
         noise = torch.randn_like(x0)
         x_i = self.diffusion.q_sample(x0, i, None, noise=noise)
-        loss = self.diffusion.loss(self.denoiser(x_i, i, cond), x0, i, None, noise=noise).mean()
-        if not torch.isfinite(loss):
-            raise FloatingPointError(f"non-finite upper-level loss at step {self.global_step}; "
-                                     "lower the learning rate or check the dataset.")
-        self.log("upper/loss", loss, prog_bar=True)
-        return loss
-
-    def on_train_batch_end(self, *_args) -> None:
-        self.ema.update(self.denoiser, self.global_step)
-
-    def configure_optimizers(self):
-        return torch.optim.Adam(self.denoiser.parameters(), lr=self.config["optim"]["lr"])
+        loss = self.diffusion.loss(self.denoiser(x_i, i, cond), x0, i, None, noise=noise)
+        return self._log_loss("upper/loss", loss.mean())
 
     @torch.no_grad()
     def sample(self, upper_cond: np.ndarray, generator: torch.Generator | None = None

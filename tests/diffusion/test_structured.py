@@ -6,7 +6,7 @@ import torch
 
 from hdiff.diffusion import StructuredDiffusion
 from hdiff.gp import GPPrior
-from tests.dense_reference import rel_err
+from hdiff.gp.dense import rel_err
 
 H, DOF = 6, 1
 

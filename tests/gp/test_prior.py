@@ -5,8 +5,8 @@ import pytest
 import torch
 
 from hdiff.gp import FactorCache, GPPrior, condition_batch
+from hdiff.gp.dense import condition, cv_matrices, prior_moments, rel_err, selection
 from hdiff.gp.dynamics import constant_acceleration_template
-from tests.dense_reference import condition, cv_matrices, prior_moments, rel_err, selection
 
 TOL = 1e-6
 

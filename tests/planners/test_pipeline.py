@@ -156,6 +156,7 @@ def test_hgpmp_without_structure_is_the_isotropic_ddpm(workdir, trained):
     (["task.horizon=130"], "divisible"),
     (["method=hgpmp", "method.ky_scale=-1"], "ky_scale"),
     (["method=hgpmp", "method.gp.qc=-2"], "qc"),
+    (["method=hgpmp", "task.key_var.waypoint_pos_var=-0.1"], "K_y"),
 ])
 def test_bad_config_fails_before_training(workdir, overrides, match):
     with pytest.raises(ValueError, match=match):

@@ -281,9 +281,10 @@ class KukaTask(Task):
 
     def make_plans(self, traj: np.ndarray, conditions: dict[str, np.ndarray],
                    extras: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """``plans.npz``: joints, flags (from ``extras['upper']``, else from
-        ``extras['key_times']``, else :func:`plans.flags_from_geometry`), blocks,
-        grasp/release block, tool targets and tolerances, ee path, timings, success."""
+        """``plans.npz``: joints, flags (the planner's own: ``extras['upper']``, else
+        ``extras['key_times']``), blocks, grasp/release block, tool targets and
+        tolerances, ee path, timings, success.  Every planner predicts its flags (the
+        single-level ones as an extra channel), so all are scored the same way."""
         traj = np.asarray(traj, dtype=np.float32)
         b = len(conditions["q0"])
         if traj.shape != (b, self.horizon, 7):
@@ -300,8 +301,8 @@ class KukaTask(Task):
             flags = plan_lib.flags_from_times(kt[:, 1], kt[:, 2], self.horizon)
             source = "key_times"
         else:
-            flags = plan_lib.flags_from_geometry(ee_position_np(traj), g_pt, p_pt, gtol, ptol)
-            source = "geometry"
+            raise ValueError("KUKA plans need contact flags: pass extras['upper'] (predicted "
+                             "flags, (B, H)) or extras['key_times'] (B, 3).")
         ev = plan_lib.evaluate(traj, flags, g_pt, p_pt, gtol, ptol)
         plans = {"joints": traj, "flags": flags,
                  "blocks": np.asarray(conditions["blocks"], np.float32),

@@ -35,26 +35,6 @@ def flags_from_times(grasp_t: np.ndarray, release_t: np.ndarray, horizon: int) -
             ).astype(np.float32)
 
 
-def flags_from_geometry(ee: np.ndarray, grasp_point: np.ndarray, place_point: np.ndarray,
-                        grasp_tol: float, place_tol: float) -> np.ndarray:
-    """Flags (B, H) for planners without a flag output: 1 from the first step the tool is
-    within ``grasp_tol`` of the grasp point until the first later step it is within
-    ``place_tol`` of the place point (all 0 when it never reaches the grasp point)."""
-    b, horizon = ee.shape[:2]
-    near_g = np.linalg.norm(ee - grasp_point[:, None], axis=-1) < grasp_tol
-    near_p = np.linalg.norm(ee - place_point[:, None], axis=-1) < place_tol
-    flags = np.zeros((b, horizon), dtype=np.float32)
-    for i in range(b):
-        g = np.flatnonzero(near_g[i, 1:])
-        if len(g) == 0:
-            continue
-        tg = g[0] + 1
-        r = np.flatnonzero(near_p[i, tg + 1:])
-        tr = tg + 1 + r[0] if len(r) else horizon
-        flags[i, tg:tr] = 1.0
-    return flags
-
-
 def block_motion(joints: np.ndarray, flags: np.ndarray, blocks: np.ndarray,
                  grasp_block: np.ndarray) -> np.ndarray:
     """Kinematic block poses (B, H, nb, 7): the grasp block rides rigidly on link 7 from

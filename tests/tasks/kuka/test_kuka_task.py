@@ -128,9 +128,9 @@ def test_score_hand_built_plans(task, scene, script, conditions, correct_plans):
     assert not early_plans["grasp_ok"].any() and score(early_plans)["success_rate"] == 0.0
 
 
-def test_flags_derived_without_upper_level(task, conditions, correct_plans):
-    derived = task.make_plans(correct_plans["joints"], conditions, {})
-    assert derived["success"].all() and str(derived["flag_source"]) == "geometry"
+def test_flags_come_from_the_planner(task, conditions, correct_plans):
+    with pytest.raises(ValueError, match="contact flags"):
+        task.make_plans(correct_plans["joints"], conditions, {})
     from_keys = task.make_plans(correct_plans["joints"], conditions, {
         "key_times": np.stack([np.zeros(4, int), correct_plans["grasp_t"],
                                correct_plans["release_t"]], 1)})

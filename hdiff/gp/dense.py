@@ -1,4 +1,5 @@
-"""Dense reference implementations of the paper's equations, for tests only."""
+"""Dense O((H d)³) reference implementations of the paper's equations: what the banded
+code is tested and benchmarked against, never used on a hot path."""
 
 from __future__ import annotations
 

@@ -1,0 +1,3 @@
+# @package _global_
+# reference hgpmp, nothing changed
+ablation_name: none

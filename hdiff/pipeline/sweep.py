@@ -1,0 +1,60 @@
+"""Sweeps: one MLflow parent run per sweep, every job a child run tagged with the sweep.
+
+``sweeps/*.yaml`` are Hydra multirun configs (``sweep: <name>``, ``resume: true``).  The
+:class:`SweepParent` callback creates the parent run before the launcher starts any job;
+each job finds it by its ``hdiff.sweep`` tag (and creates it if a launcher skipped the
+callback).  Re-launching a sweep skips finished jobs and resumes interrupted ones, since
+every job runs with ``resume=true``.
+"""
+
+from __future__ import annotations
+
+import fcntl
+from contextlib import contextmanager
+from pathlib import Path
+
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig
+
+from hdiff.tracking import client, get_or_create_experiment, resolve_tracking_uri, retry_locked
+
+TAG = "hdiff."
+
+
+def sweep_parent(uri: str, experiment_id: str, name: str) -> str:
+    """Run id of the sweep's parent run, created on first use."""
+    mlc = client(uri)
+    flt = f"tags.`{TAG}sweep` = '{name}' and tags.`{TAG}role` = 'sweep'"
+    found = retry_locked(lambda: mlc.search_runs([experiment_id], filter_string=flt,
+                                                 order_by=["attributes.start_time ASC"],
+                                                 max_results=1))
+    if found:
+        return found[0].info.run_id
+    run = retry_locked(lambda: mlc.create_run(
+        experiment_id, run_name=f"sweep/{name}",
+        tags={f"{TAG}sweep": name, f"{TAG}role": "sweep"}))
+    return run.info.run_id
+
+
+class SweepParent(Callback):
+    """Hydra callback: create the parent run once, in the launching process."""
+
+    def on_multirun_start(self, config: DictConfig, **kwargs) -> None:
+        if not config.get("sweep"):
+            raise ValueError("a sweep config needs `sweep: <name>` to tag its runs.")
+        uri = resolve_tracking_uri(config.tracking_uri)
+        exp = get_or_create_experiment(config.mlflow_experiment, uri)
+        run_id = sweep_parent(uri, exp, str(config.sweep))
+        print(f"[hdiff] sweep {config.sweep}: parent MLflow run {run_id}")
+
+
+@contextmanager
+def exclusive(lock_dir: Path, key: str):
+    """An inter-process lock (e.g. so parallel jobs train a shared upper level once)."""
+    lock_dir.mkdir(parents=True, exist_ok=True)
+    with open(lock_dir / f"{key}.lock", "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)

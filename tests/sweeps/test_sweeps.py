@@ -1,0 +1,107 @@
+"""Sweep files: every job composes; two tiny jobs per file run end to end (two of them in
+parallel against one sqlite store); a re-launch skips finished jobs."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from mlflow import MlflowClient
+from omegaconf import OmegaConf
+
+from hdiff.cli import CONF_DIR
+
+SWEEPS = CONF_DIR.parent / "sweeps"
+FILES = sorted(p.stem for p in SWEEPS.glob("*.yaml"))
+TRAIN = str(Path(sys.executable).parent / "hdiff-train")
+
+
+def jobs(name: str) -> list[list[str]]:
+    """The override list of every job of a sweep file (fixed keys + one grid point)."""
+    spec = OmegaConf.load(SWEEPS / f"{name}.yaml")
+    fixed = [f"{k}={v}" for k, v in spec.items() if k not in {"defaults", "hydra"}]
+    params = spec.hydra.sweeper.params
+    axes = [[f"{k}={v}" for v in str(vals).split(",")] for k, vals in params.items()]
+    return [fixed + list(point) for point in itertools.product(*axes)]
+
+
+def test_sweep_files_exist():
+    assert {"table1", "table2", "training_efficiency", "ablations"} <= set(FILES)
+
+
+@pytest.mark.parametrize("name", FILES)
+@pytest.mark.parametrize("scale", ["smoke", "cpu", "paper"])
+def test_every_job_composes(name, scale):
+    grid = jobs(name)
+    assert grid
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        for overrides in grid:
+            cfg = compose("train", overrides=[*overrides, f"experiment={scale}"])
+            assert cfg.sweep == name and cfg.resume is True
+            assert cfg.experiment.name == scale
+
+
+def launch(workdir: Path, name: str, *overrides: str, n_jobs: int = 0) -> str:
+    cmd = [TRAIN, "--config-dir", str(SWEEPS), "--config-name", name, "experiment=smoke",
+           f"data_dir={workdir / 'data'}", f"tracking_uri=sqlite:///{workdir / 'mlflow.db'}",
+           f"runs_dir={workdir / 'runs'}", "experiment.eval.final_tasks=2", *overrides]
+    if n_jobs:
+        cmd += ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={n_jobs}"]
+    env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
+    out = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, timeout=900,
+                         env=env)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    return out.stdout + out.stderr
+
+
+def lower_runs(workdir: Path, sweep: str):
+    mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
+    exp = mlc.get_experiment_by_name("hdiff-sweeps")
+    return mlc.search_runs([exp.experiment_id],
+                           filter_string=f"tags.`hdiff.sweep.{sweep}` = '1' "
+                                         "and tags.`hdiff.role` = 'lower'")
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory):
+    return tmp_path_factory.mktemp("sweeps")
+
+
+def test_table1_two_parallel_jobs_land_and_relaunch_skips(workdir):
+    grid = ["hydra.sweeper.params.task=maze2d_umaze", "hydra.sweeper.params.seed=0",
+            "hydra.sweeper.params.method='diffuser,hgpmp'"]
+    launch(workdir, "table1", *grid, n_jobs=2)
+    runs = lower_runs(workdir, "table1")
+    assert sorted(r.data.tags["hdiff.method"] for r in runs) == ["diffuser", "hgpmp"]
+    assert all(r.info.status == "FINISHED" and "hdiff.eval_run" in r.data.tags for r in runs)
+    mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
+    parents = {r.data.tags["mlflow.parentRunId"] for r in runs}
+    assert len(parents) == 1
+    assert mlc.get_run(parents.pop()).data.tags["hdiff.role"] == "sweep"
+    n_before = len(mlc.search_runs([runs[0].info.experiment_id]))
+    log = launch(workdir, "table1", *grid)
+    assert log.count("reusing finished lower run") == 2
+    assert len(mlc.search_runs([runs[0].info.experiment_id])) == n_before
+
+
+@pytest.mark.parametrize(("name", "grid"), [
+    ("table2", ["hydra.sweeper.params.task=maze2d_umaze", "hydra.sweeper.params.seed=0",
+                "hydra.sweeper.params.method='diffuser,edmp'"]),
+    ("training_efficiency", ["hydra.sweeper.params.task=kuka_stack",
+                             "hydra.sweeper.params.seed=0",
+                             "hydra.sweeper.params.method='diffuser,hgpmp'"]),
+    ("ablations", ["hydra.sweeper.params.seed=0",
+                   "hydra.sweeper.params.ablation='isotropic_noise,waypoints_4'"]),
+])
+def test_two_tiny_jobs_per_sweep(workdir, name, grid):
+    launch(workdir, name, *grid)
+    runs = lower_runs(workdir, name)
+    assert len(runs) == 2 and all(r.info.status == "FINISHED" for r in runs)
+    if name == "ablations":
+        assert {r.data.tags["hdiff.ablation"] for r in runs} == {"isotropic_noise",
+                                                                 "waypoints_4"}
