@@ -19,3 +19,4 @@ progress_bar: auto          # auto: a RichProgressBar only on a terminal
 device: auto                # Lightning accelerator: auto | cpu | gpu
 devices: 1                  # >1: multi-GPU DDP (on SLURM set tasks_per_node to match)
 strategy: auto              # Lightning strategy, e.g. ddp
+threads: null               # torch CPU threads; with n parallel jobs use cores/n (1 here)

@@ -1,15 +1,16 @@
 # Minutes on a 2-core CPU: small UNet (dim 16, mults 1-2-4), short schedule.
 name: cpu
 auto_datagen: false
-steps: 3000
+steps: 2000
 batch_size: 32
 lr: 2.0e-4
-ema: {decay: 0.995, every: 10, start: 300}
+ema: {decay: 0.995, every: 1, start: 200}   # horizon ~200 steps: 10x less lag than Diffuser's
+                                             # every-10 schedule, which lagged ~2000 steps
 diffusion_steps: null        # null: the task's (Diffuser: 64 / 256 / 256 for the mazes)
 unet: {dim: 16, dim_mults: [1, 2, 4]}
 key_encoder: {hidden: 128, out_dim: 64}
 upper:
-  steps: 3000
+  steps: 2000
   n_steps: 32
   unet: {dim: 16, dim_mults: [1, 2]}
   cond_dim: 64

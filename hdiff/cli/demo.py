@@ -60,7 +60,7 @@ def maze_demo(out_dir: Path, steps: int, n_data: int, n_tasks: int) -> dict:
         "task=maze2d_umaze", "method=hgpmp", "experiment=cpu", f"data_dir={out_dir / 'data'}",
         f"tracking_uri=sqlite:///{out_dir / 'mlflow.db'}", f"runs_dir={out_dir / 'runs'}",
         f"experiment.steps={steps}", f"experiment.upper.steps={steps}",
-        f"experiment.eval.every={max(1, steps // 4)}", f"experiment.eval.final_tasks={n_tasks}",
+        f"experiment.eval.every={max(1, steps // 3)}", f"experiment.eval.final_tasks={n_tasks}",
         f"experiment.checkpoint_every={steps}", f"task.datagen.n_steps={n_data}",
         "resume=true",
     ]
@@ -79,9 +79,9 @@ def maze_demo(out_dir: Path, steps: int, n_data: int, n_tasks: int) -> dict:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("demo_out"))
-    parser.add_argument("--steps", type=int, default=1000, help="training steps per level")
-    parser.add_argument("--data-steps", type=int, default=200_000)
-    parser.add_argument("--tasks", type=int, default=20, help="evaluation tasks")
+    parser.add_argument("--steps", type=int, default=600, help="training steps per level")
+    parser.add_argument("--data-steps", type=int, default=100_000)
+    parser.add_argument("--tasks", type=int, default=10, help="evaluation tasks")
     parser.add_argument("--gp-only", action="store_true", help="only the GP-core picture")
     args = parser.parse_args(argv)
     os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")

@@ -79,10 +79,12 @@ def _embedding_mlp(c_in: int, dim: int) -> nn.Sequential:
 
 
 class TemporalUnet(nn.Module):
-    """Diffuser's temporal UNet: ``(B, H, transition_dim) -> (B, H, transition_dim)``.
+    """Diffuser's temporal UNet: ``(B, H, transition_dim) -> (B, H, out_dim)``.
 
     Args:
         transition_dim: channels per time step (state dimension of the trajectory).
+        out_dim: output channels (default ``transition_dim``); e.g. the white-noise width of
+            a marginalised GP prior under ε-prediction.
         dim: base channel count; level ``l`` has ``dim * dim_mults[l]`` channels.
         dim_mults: channel multipliers; ``len(dim_mults) - 1`` halvings of the horizon, so
             ``H`` must be divisible by ``2 ** (len(dim_mults) - 1)``.
@@ -99,6 +101,7 @@ class TemporalUnet(nn.Module):
         cond_dim: int = 0,
         kernel_size: int = 5,
         n_groups: int = 8,
+        out_dim: int | None = None,
     ) -> None:
         super().__init__()
         dim_mults = tuple(int(m) for m in dim_mults)
@@ -151,7 +154,7 @@ class TemporalUnet(nn.Module):
 
         self.final = nn.Sequential(
             ConvBlock(widths[0], widths[0], kernel_size, n_groups),
-            nn.Conv1d(widths[0], transition_dim, 1),
+            nn.Conv1d(widths[0], transition_dim if out_dim is None else out_dim, 1),
         )
 
     def check_horizon(self, horizon: int) -> None:

@@ -11,7 +11,7 @@ from hdiff.planners.registry import planner_class
 PREDICTIONS = ("eps", "x0")
 
 
-def validate(cfg: DictConfig, task) -> None:
+def validate(cfg: DictConfig) -> None:
     """Raise ValueError for a config that cannot train, naming the key and the fix."""
     cls = planner_class(cfg.method.kind)
     h = int(cfg.task.horizon)
@@ -31,12 +31,6 @@ def validate(cfg: DictConfig, task) -> None:
     if gp is not None:
         if gp.qc != "auto" and not all(float(q) > 0 for q in _as_list(gp.qc)):
             raise ValueError(f"method.gp.qc must be 'auto' or positive, got {gp.qc}.")
-        if method.get("prediction") == "eps" and method.get("structured_noise", True) and (
-                task.lower_positions_only or gp.model != "constant_velocity"):
-            raise ValueError("eps-prediction needs a square root of K over the diffused dims, "
-                             "which a marginalised prior (positions only, or [pos, vel] of "
-                             "a constant-acceleration model) does not have; set "
-                             "method.prediction=x0.")
     if int(cfg.experiment.steps) < 1:
         raise ValueError(f"experiment.steps must be >= 1, got {cfg.experiment.steps}.")
     if cls.needs_upper and cfg.upper_run is None and int(cfg.experiment.upper.steps) < 1:

@@ -21,8 +21,10 @@ from hdiff.tracking import client, get_or_create_experiment, resolve_tracking_ur
 TAG = "hdiff."
 
 
-def sweep_parent(uri: str, experiment_id: str, name: str) -> str:
-    """Run id of the sweep's parent run, created on first use."""
+def sweep_parent(uri: str, experiment_id: str, name: str,
+                 grid: dict[str, str] | None = None) -> str:
+    """Run id of the sweep's parent run, created on first use (with the sweep ``grid`` as
+    params ``sweep.params.<key>``, so the analysis can list jobs that never started)."""
     mlc = client(uri)
     flt = f"tags.`{TAG}sweep` = '{name}' and tags.`{TAG}role` = 'sweep'"
     found = retry_locked(lambda: mlc.search_runs([experiment_id], filter_string=flt,
@@ -33,6 +35,9 @@ def sweep_parent(uri: str, experiment_id: str, name: str) -> str:
     run = retry_locked(lambda: mlc.create_run(
         experiment_id, run_name=f"sweep/{name}",
         tags={f"{TAG}sweep": name, f"{TAG}role": "sweep"}))
+    for key, values in (grid or {}).items():
+        retry_locked(lambda key=key, values=values: mlc.log_param(
+            run.info.run_id, f"sweep.params.{key}", values))
     return run.info.run_id
 
 
@@ -44,7 +49,9 @@ class SweepParent(Callback):
             raise ValueError("a sweep config needs `sweep: <name>` to tag its runs.")
         uri = resolve_tracking_uri(config.tracking_uri)
         exp = get_or_create_experiment(config.mlflow_experiment, uri)
-        run_id = sweep_parent(uri, exp, str(config.sweep))
+        grid = {str(k).lstrip("+"): str(v)
+                for k, v in config.hydra.sweeper.get("params", {}).items()}
+        run_id = sweep_parent(uri, exp, str(config.sweep), grid)
         print(f"[hdiff] sweep {config.sweep}: parent MLflow run {run_id}")
 
 

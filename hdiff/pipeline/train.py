@@ -182,8 +182,10 @@ def ensure_upper(cfg: DictConfig, task, dataset, stats: dict) -> tuple[dict, Upp
 
 
 def run_training(cfg: DictConfig) -> dict[str, Any]:
+    if cfg.get("threads"):
+        torch.set_num_threads(int(cfg.threads))  # oversubscribed OpenMP threads crawl
     task = get_task(cfg.task)
-    validate(cfg, task)
+    validate(cfg)
     cls = planner_class(cfg.method.kind)
     dataset = load_dataset(task, cfg)
     stats = dataset_stats(task, dataset, OmegaConf.to_container(cfg.method, resolve=True),

@@ -71,7 +71,7 @@ class LowerPlanner(DiffusionModule):
             enc = dict(model.get("key_encoder", {}))
             encoder = KeyEncoder(n_keys=stats["n_keys"], key_dim=len(self.task.key_dims),
                                  horizon=self.task.horizon, with_mask=True, **enc)
-        unet = build_unet(model["unet"], transition_dim=d,
+        unet = build_unet(model["unet"], transition_dim=d, out_dim=self.output_channels(d),
                           cond_dim=encoder.out_dim if encoder is not None else 0)
         unet.check_horizon(self.task.horizon)
         self.denoiser = Denoiser(unet, encoder)
@@ -82,6 +82,10 @@ class LowerPlanner(DiffusionModule):
     # ---- hooks -------------------------------------------------------------------------
     def uses_key_features(self) -> bool:
         return False
+
+    def output_channels(self, d: int) -> int:
+        """Denoiser output width: d, or the prior's white-noise width under ε-prediction."""
+        return d
 
     def make_prior(self, keys: dict[str, torch.Tensor]):
         """The corruption prior for a batch of normalised keys; ``None`` = N(0, I)."""

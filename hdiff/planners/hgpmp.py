@@ -48,6 +48,16 @@ class HierarchicalGPMP(LowerPlanner):
     def uses_key_features(self) -> bool:
         return bool(self.config["method"].get("key_cond", True))
 
+    def output_channels(self, d: int) -> int:
+        """Under ε-prediction the denoiser predicts the white noise z of the full GP state
+        (orders·dof per step), of which K^{1/2} z restricted to the diffused dims is the
+        corruption; marginalised orders are thus handled exactly."""
+        m = self.config["method"]
+        if m.get("prediction") != "eps" or not m.get("structured_noise", True):
+            return d
+        orders = {"constant_velocity": 2, "constant_acceleration": 3}[m["gp"]["model"]]
+        return orders * self.task.dof
+
     def make_prior(self, keys):
         if not self.config["method"].get("structured_noise", True):
             return None

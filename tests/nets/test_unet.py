@@ -101,3 +101,8 @@ def test_fits_a_single_batch() -> None:
         loss.backward()
         opt.step()
     assert loss.item() < 0.1 * first
+
+
+def test_out_dim_sets_the_output_width():
+    net = TemporalUnet(3, dim=8, dim_mults=(1, 2), out_dim=6)
+    assert net(torch.randn(2, 8, 3), torch.tensor([1, 2])).shape == (2, 8, 6)

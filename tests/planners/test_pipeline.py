@@ -127,8 +127,9 @@ def test_hgpmp_without_structure_is_the_isotropic_ddpm(workdir, trained):
     from hdiff.planners.stats import dataset_stats
     from hdiff.tasks import get_task
 
-    cfg_h = make_cfg(workdir, "method=hgpmp", "method.structured_noise=false",
-                     "method.key_cond=false", "method.perturb=false")
+    cfg_h = make_cfg(workdir, "method=hgpmp", "method.prediction=x0",
+                     "method.structured_noise=false", "method.key_cond=false",
+                     "method.perturb=false")
     cfg_d = make_cfg(workdir, "method=diffuser", "method.inpaint=false")
     task = get_task(cfg_h.task)
     data = task.dataset(Path(cfg_h.data_dir))

@@ -51,7 +51,7 @@ def launch(workdir: Path, name: str, *overrides: str, n_jobs: int = 0) -> str:
            f"data_dir={workdir / 'data'}", f"tracking_uri=sqlite:///{workdir / 'mlflow.db'}",
            f"runs_dir={workdir / 'runs'}", "experiment.eval.final_tasks=2", *overrides]
     if n_jobs:
-        cmd += ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={n_jobs}"]
+        cmd += ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={n_jobs}", "threads=1"]
     env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
     out = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, timeout=900,
                          env=env)

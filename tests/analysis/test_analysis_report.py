@@ -1,0 +1,112 @@
+"""Curves, qualitative figures, the report folder and the CLI on the synthetic store."""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from analysis.cli import main
+from analysis.curves import collect_curves, mean_curve, plot_training_efficiency
+from analysis.qualitative import chain_columns, load_chain, read_chain
+from analysis.report import build_report
+from analysis.runs import load_runs
+from tests.analysis.conftest import CHAIN, DATASET_AR, STEPS, roughness_curve, success_curve
+
+T975_2 = 4.302652729911275
+
+
+@pytest.fixture(scope="module")
+def t1(store):
+    return load_runs(store.uri, sweep="t1")
+
+
+def test_mean_curve_by_step():
+    c = mean_curve("t", "m", "eval/roughness", [[(0, 1.0), (10, 2.0)], [(0, 3.0)]])
+    assert list(c.steps) == [0, 10] and list(c.mean) == [2.0, 2.0] and list(c.n) == [2, 1]
+    assert (c.low[1], c.high[1]) == (2.0, 2.0)
+
+
+def test_curves_known_values(t1):
+    curves, dataset_ar = collect_curves(t1)
+    assert dataset_ar == pytest.approx(DATASET_AR)
+    ar = next(c for c in curves if (c.task, c.method, c.metric)
+              == ("maze2d_umaze", "diffuser", "eval/roughness"))
+    assert list(ar.steps) == STEPS
+    expect = [np.mean([roughness_curve("diffuser", s)[k] for s in range(3)]) for k in range(3)]
+    assert ar.mean == pytest.approx(expect)
+    assert (ar.high - ar.mean) == pytest.approx([T975_2 * 0.01 / math.sqrt(3)] * 3)
+    # kuka/diffuser seed 2 is still training: its curve counts, so 3 seeds per step
+    sr = next(c for c in curves if (c.task, c.method, c.metric)
+              == ("kuka_stack", "diffuser", "eval/success_rate"))
+    assert list(sr.n) == [3, 3, 3]
+    assert sr.mean[-1] == pytest.approx(np.mean([success_curve("diffuser", s)[-1]
+                                                 for s in range(3)]))
+
+
+def test_curves_figure_png_and_pdf(t1, tmp_path):
+    curves, dataset_ar = collect_curves(t1)
+    paths = plot_training_efficiency(curves, dataset_ar, tmp_path / "eff")
+    assert [p.name for p in paths] == ["eff.png", "eff.pdf"]
+    assert paths[0].read_bytes()[:4] == b"\x89PNG" and paths[1].read_bytes()[:4] == b"%PDF"
+    with pytest.raises(ValueError, match="eval.every"):
+        plot_training_efficiency([], {}, tmp_path / "none")
+
+
+def test_read_chain_roundtrip(t1, tmp_path):
+    job = t1.cells()[("maze2d_umaze", "hgpmp", "0")]
+    steps, chain = load_chain(t1.tracking_uri, job.eval_run_id, tmp_path)
+    assert list(steps) == list(range(len(CHAIN)))
+    np.testing.assert_array_equal(chain, CHAIN)
+    assert chain_columns(65, 5) == [0, 16, 32, 48, 64]
+    with pytest.raises(FileNotFoundError, match="rollouts.rrd"):
+        read_chain(tmp_path / "absent.rrd")
+
+
+def test_report_folder(t1, tmp_path):
+    report = build_report(t1, tmp_path / "out")
+    names = {p.name for p in report.files}
+    for stem in ("table1", "closed_loop", "table2", "ablations", "missing"):
+        assert {f"{stem}.md", f"{stem}.tex"} <= names
+    for stem in ("training_efficiency", "velocity_consistency_maze2d_umaze",
+                 "samples_maze2d_umaze", "denoising_maze2d_umaze", "samples_kuka_stack"):
+        assert {f"{stem}.png", f"{stem}.pdf"} <= names
+    assert "denoising_kuka_stack.png" not in names  # the KUKA evaluations logged no chain
+    assert any("kuka_stack/diffuser: no denoising chain" in n for n in report.notes)
+    assert all(p.is_file() for p in report.files)
+    index = (tmp_path / "out" / "report.md").read_text()
+    assert "9 of 12 expected jobs finished" in index
+    assert "| KUKA stacking | Hierarchical GPMP | 2 | not started | — | — |" in index
+    assert "![training_efficiency](training_efficiency.png)" in index
+    with (tmp_path / "out" / "training_efficiency.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 2 * 2 * 2 * len(STEPS)  # tasks × methods × metrics × steps
+
+
+def test_report_rejects_unknown_part(t1, tmp_path):
+    with pytest.raises(ValueError, match="choose from"):
+        build_report(t1, tmp_path, ["table9"])
+
+
+def test_cli_logs_to_parent(store, tmp_path, capsys):
+    out = tmp_path / "cli"
+    main(["--sweep", "t1", "--tracking-uri", store.uri, "--scale", "cpu", "--out", str(out),
+          "--what", "table1", "table2", "--log-to-parent"])
+    printed = capsys.readouterr().out
+    assert "9/12 jobs finished, 3 missing" in printed
+    assert (out / "table1.md").is_file() and (out / "table2.tex").is_file()
+    from hdiff.tracking import client
+
+    logged = {a.path for a in client(store.uri).list_artifacts(store.parent_run_id, "report")}
+    assert {"report/table1.md", "report/table1.tex", "report/missing.md",
+            "report/report.md"} <= logged
+
+
+def test_cli_errors_exit_with_message(store, tmp_path):
+    with pytest.raises(SystemExit, match="no sweep parent run"):
+        main(["--sweep", "abl", "--tracking-uri", store.uri, "--out", str(tmp_path),
+              "--what", "table1", "--log-to-parent"])
+    with pytest.raises(SystemExit, match="no training or evaluation runs"):
+        main(["--sweep", "t1", "--scale", "paper", "--tracking-uri", store.uri])

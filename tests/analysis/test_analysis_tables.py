@@ -1,0 +1,167 @@
+"""Table I, Table II, ablations and the missing jobs from the synthetic store (conftest)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from analysis.ablations import ablation_factors, ablation_table
+from analysis.missing import missing_table
+from analysis.runs import load_runs
+from analysis.table_closed_loop import closed_loop_table, has_closed_loop
+from analysis.table_success import success_table
+from analysis.table_velocity import per_plan_velocity_mae, velocity_table
+from analysis.tables import MISSING, latex_escape
+from tests.analysis.conftest import maze_plans
+
+T975 = {1: 12.706204736174698, 2: 4.302652729911275}
+
+
+def row(table, task, method):
+    hits = [r for r in table.rows if r[0] == task and r[1] == method]
+    assert len(hits) == 1, table.rows
+    return dict(zip(table.columns, hits[0], strict=True))
+
+
+@pytest.fixture(scope="module")
+def t1(store):
+    return load_runs(store.uri, sweep="t1")
+
+
+def test_sweep_membership_includes_reused_runs(t1, store):
+    assert t1.tasks == ["maze2d_umaze", "kuka_stack"]
+    assert t1.methods == ["diffuser", "hgpmp"]
+    assert t1.seeds == ["0", "1", "2"]
+    assert t1.parent_run_id == store.parent_run_id
+    kuka = t1.cells()[("kuka_stack", "diffuser", "0")]
+    assert kuka.finished and kuka.train_run.data.tags["hdiff.sweep"] == "old"
+
+
+def test_table1_numbers_and_intervals(t1):
+    table = success_table(t1)
+    maze = row(table, "Maze2D U-Maze", "Diffuser")
+    assert maze["Success (k/n)"] == "46/100"
+    assert maze["Mean ± 95% CI"] == f"0.460 ± {T975[2] * 0.06 / math.sqrt(3):.3f}" == \
+        "0.460 ± 0.149"
+    assert maze["Per seed (k)"] == "s0: 40, s1: 46, s2: 52"
+    assert (maze["Interval"], maze["Seeds done"], maze["Paper"]) == ("t, 3 seeds", "3/3",
+                                                                     "48/100")
+    ours = row(table, "Maze2D U-Maze", "Hierarchical GPMP")
+    assert (ours["Success (k/n)"], ours["Mean ± 95% CI"], ours["Paper"]) == (
+        "84/100", "0.840 ± 0.099", "81/100")
+    kd = row(table, "KUKA stacking", "Diffuser")
+    assert (kd["Success (k/n)"], kd["Mean ± 95% CI"], kd["Seeds done"], kd["Paper"]) == (
+        "32/100", f"0.320 ± {T975[1] * 0.04 / math.sqrt(2) / math.sqrt(2):.3f}", "2/3", "31/100")
+    kh = row(table, "KUKA stacking", "Hierarchical GPMP")
+    assert kh["Mean ± 95% CI"] == "0.700 [0.604, 0.781]"
+    assert (kh["Interval"], kh["Success (k/n)"], kh["Paper"]) == (
+        "Wilson, 1 run of 100", "70/100", "70/100")
+    assert len(table.rows) == 4
+    assert table.column("Paper") == ["48/100", "81/100", "31/100", "70/100"]
+    assert any("not split by maze" in n for n in table.notes)
+    rec = next(r for r in table.records if r["task"] == "kuka_stack" and r["method"] == "hgpmp")
+    assert rec["k"] == [70] and round(rec["estimate"].low, 4) == 0.6042
+
+
+def test_table2_numbers(t1):
+    table = velocity_table(t1)
+    assert [r[0] for r in table.rows] == ["Maze2D U-Maze"] * 2  # KUKA has no velocity MAE
+    d, h = row(table, "Maze2D U-Maze", "Diffuser"), row(table, "Maze2D U-Maze",
+                                                          "Hierarchical GPMP")
+    col = "Velocity MAE (mean ± 95% CI)"
+    assert d[col] == f"0.2200 ± {T975[2] * 0.02 / math.sqrt(3):.4f}" == "0.2200 ± 0.0497"
+    assert h[col] == "0.0800 ± 0.0248"
+    assert (d["Paper"], h["Paper"]) == ("0.2187", "0.0767")
+    assert d["Per seed"] == "s0: 0.2000, s1: 0.2200, s2: 0.2400"
+
+
+def test_table2_one_seed_interval_over_plans(store):
+    runs = load_runs(store.uri, sweep="t1", seeds=[0])
+    job = runs.cells()[("maze2d_umaze", "diffuser", "0")]
+    per_plan = {job.eval_run_id: per_plan_velocity_mae(maze_plans(0.2))}
+    d = row(velocity_table(runs, per_plan), "Maze2D U-Maze", "Diffuser")
+    assert d["Interval"] == "t over 3 plans, 1 run"
+    assert d["Velocity MAE (mean ± 95% CI)"] == \
+        f"0.2000 ± {T975[2] * 0.1 / math.sqrt(3):.4f}" == "0.2000 ± 0.2484"
+    assert d["Seeds done"] == "1/1"
+
+
+def test_per_plan_velocity_mae_known_offsets():
+    assert per_plan_velocity_mae(maze_plans(0.2)) == pytest.approx([0.1, 0.2, 0.3], abs=1e-4)
+    with pytest.raises(ValueError, match="Maze2D plans.npz"):
+        per_plan_velocity_mae({"positions": 0})
+
+
+def test_missing_jobs_listed(t1):
+    table = missing_table(t1)
+    got = {(r["task"], r["method"], r["seed"]): r["status"] for r in table.records}
+    assert got == {("kuka_stack", "diffuser", "2"): "training (RUNNING)",
+                   ("kuka_stack", "hgpmp", "1"): "evaluation FAILED",
+                   ("kuka_stack", "hgpmp", "2"): "not started"}
+    assert "3 of 12 jobs" in table.notes[0]
+    assert table.rows[-1][4] == MISSING
+
+
+def test_explicit_grid_adds_missing_cells(store):
+    runs = load_runs(store.uri, sweep="t1", methods=["diffuser", "edmp", "hgpmp"])
+    table = success_table(runs)
+    edmp = row(table, "KUKA stacking", "EDMP")
+    assert (edmp["Mean ± 95% CI"], edmp["Seeds done"], edmp["Paper"]) == (MISSING, "0/3",
+                                                                          "34/100")
+    assert len(missing_table(runs).rows) == 3 + 6
+
+
+def test_ablation_factors_and_groups(store):
+    runs = load_runs(store.uri, sweep="abl")
+    assert ablation_factors(runs.jobs) == ["config.method.ky_scale"]
+    table = ablation_table(runs)
+    assert table.columns[:3] == ["Task", "Method", "ky_scale"]
+    assert [r[2] for r in table.rows] == ["0.5", "2.0"]
+    half = T975[1] * math.sqrt(0.005) / math.sqrt(2)
+    assert [r[3] for r in table.rows] == [f"0.650 ± {half:.3f}", f"0.250 ± {half:.3f}"]
+    vel = {r["factors"]["config.method.ky_scale"]: r["velocity_mae"].mean
+           for r in table.records}
+    assert vel == pytest.approx({"0.5": 0.55, "2.0": 2.05})
+    assert [r[-1] for r in table.rows] == ["2/2", "2/2"]
+    assert any("1 evaluation run(s) without a training run" in n for n in table.notes)
+    notes = runs.duplicate_notes()
+    assert len(notes) == 2 and notes[0].startswith("maze2d_umaze/hgpmp/seed 0: 2 runs")
+    assert load_runs(store.uri, sweep="t1").duplicate_notes() == []
+
+
+def test_standalone_evaluation_is_a_job(store):
+    runs = load_runs(store.uri, sweep="abl")
+    solo = runs.cells()[("maze2d_umaze", "diffuser", "0")]
+    assert solo.train_run is None and solo.finished and solo.params == {}
+    d = row(success_table(runs), "Maze2D U-Maze", "Diffuser")
+    assert (d["Success (k/n)"], d["Interval"]) == ("50/100", "Wilson, 1 run of 100")
+
+
+def test_unknown_sweep_and_experiment_raise(store):
+    with pytest.raises(ValueError, match="no training or evaluation runs"):
+        load_runs(store.uri, sweep="nope")
+    with pytest.raises(ValueError, match="no MLflow experiment"):
+        load_runs(store.uri, experiment="nope")
+    with pytest.raises(ValueError, match="--sweep NAME"):
+        load_runs(store.uri)
+
+
+def test_markdown_and_latex(t1, tmp_path):
+    table = success_table(t1)
+    md, tex = table.write(tmp_path)
+    text = md.read_text()
+    assert "| Maze2D U-Maze | Diffuser | 46/100 | 0.460 ± 0.149 |" in text
+    latex = tex.read_text()
+    assert r"0.460 $\pm$ 0.149" in latex and r"\label{tab:table1}" in latex
+    assert r"KUKA stacking & Diffuser & 32/100" in latex
+    assert latex_escape("a_b 5% —") == r"a\_b 5\% ---"
+
+
+def test_closed_loop_table(t1, store):
+    assert has_closed_loop(t1) and not has_closed_loop(load_runs(store.uri, sweep="abl"))
+    table = closed_loop_table(t1)
+    d = row(table, "Maze2D U-Maze", "Diffuser")
+    assert d["Closed-loop success (mean ± 95% CI)"] == "0.360 ± 0.149"
+    assert d["D4RL score (mean ± 95% CI)"] == f"46.0 ± {T975[2] * 6 / math.sqrt(3):.1f}"
+    assert [r[0] for r in table.rows] == ["Maze2D U-Maze"] * 2
