@@ -1,7 +1,7 @@
 # Hierarchical GPMP (ours): lower level under N(xi, K) from the GP posterior given the keys.
 kind: hgpmp
-prediction: eps       # ε: every plan is ξ + K^{1/2}(...), inside the prior's support by
-                      # construction; x0 lets the net leave it (cpu scale: 0/100 on umaze)
+prediction: x0        # x0 of the residual τ0 − ξ (see residual); eps is available too
+residual: true        # the denoiser predicts τ0 − ξ: it refines the GP posterior mean
 inpaint: false         # start/goal enter as tight soft observations of the prior
 perturb: true          # (dC, dY) perturbation of the training keys (Alg. 2)
 key_cond: true         # ablation: false drops the key features from the denoiser

@@ -91,6 +91,10 @@ class LowerPlanner(DiffusionModule):
         """The corruption prior for a batch of normalised keys; ``None`` = N(0, I)."""
         return None
 
+    def residual_base(self, prior) -> torch.Tensor | None:
+        """What the denoiser's x0 output is relative to (hgpmp: the prior mean ξ)."""
+        return None
+
     def make_guide(self, conditions: dict[str, torch.Tensor]):
         """``guide(mean, step)`` for the sampler, or ``None``."""
         return None
@@ -145,6 +149,9 @@ class LowerPlanner(DiffusionModule):
         if inpaint is not None:
             x_i = inpaint(x_i)
         out = self.denoiser(x_i, i, keys if self.uses_key_features() else None)
+        base = self.residual_base(prior)
+        if base is not None:
+            out = out + base.to(out)
         if inpaint is not None and self.diffusion.prediction == "x0":
             out = inpaint(out)
         return self._log_loss("train/loss", self.diffusion.loss(out, x0, i, prior, noise=noise)
@@ -172,9 +179,12 @@ class LowerPlanner(DiffusionModule):
         prior = self.make_prior(nkeys) if nkeys is not None else None
         net = self.ema.module
         feats = nkeys if self.uses_key_features() else None
+        base = self.residual_base(prior)
+        base = None if base is None else base.to(dtype=torch.float32, device=dev)
 
         def denoise(x, i):
-            return net(x, i, feats)
+            out = net(x, i, feats)
+            return out if base is None else out + base
 
         out = self.diffusion.p_sample_loop(
             denoise, prior, n=n, shape=(h, mask.shape[-1]), generator=generator,

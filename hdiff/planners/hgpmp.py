@@ -58,6 +58,14 @@ class HierarchicalGPMP(LowerPlanner):
         orders = {"constant_velocity": 2, "constant_acceleration": 3}[m["gp"]["model"]]
         return orders * self.task.dof
 
+    def residual_base(self, prior):
+        """``residual: true`` (x0-prediction): the denoiser predicts τ0 − ξ, so an untrained
+        or uncertain network falls back on the GP posterior mean through the key states."""
+        m = self.config["method"]
+        if prior is None or m.get("prediction") != "x0" or not m.get("residual", True):
+            return None
+        return prior.mean
+
     def make_prior(self, keys):
         if not self.config["method"].get("structured_noise", True):
             return None
