@@ -71,10 +71,11 @@ def main(argv=None) -> None:
           f"{torch.get_num_threads()}")
     print(f"{'method':<18} {'train step':>11} {'vs diffuser':>11} {'plan b=1':>10} "
           f"{'plan b=100':>11}")
-    steps = {}
+    modules, steppers = {}, {}
     for method in METHODS:
         cfg = compose_cfg(args.task, args.scale, method, args.data_dir)
         module = planner_class(method)(lower_config(cfg, stats))
+        module.log = lambda *a, **k: None
         opt = module.configure_optimizers()
         if module.needs_upper:
             attach_upper(module, upper)
@@ -84,8 +85,16 @@ def main(argv=None) -> None:
             module.training_step(batch, 0).backward()
             opt.step()
 
-        module.log = lambda *a, **k: None
-        steps[method] = median(step, args.repeats)
+        step()  # warm-up
+        modules[method], steppers[method] = module, step
+    times: dict[str, list[float]] = {m: [] for m in METHODS}
+    for _ in range(args.repeats):  # round-robin, so load changes hit every method alike
+        for method in METHODS:
+            t0 = time.perf_counter()
+            steppers[method]()
+            times[method].append(time.perf_counter() - t0)
+    steps = {m: float(np.median(t)) for m, t in times.items()}
+    for method, module in modules.items():
         module.eval()
         lat = {}
         for n in (1, 100):
@@ -93,7 +102,7 @@ def main(argv=None) -> None:
             lat[n] = median(lambda cond=cond, module=module: plan_tasks(module, cond), 2) / n
         print(f"{method:<18} {steps[method]*1e3:9.1f}ms {steps[method]/steps['diffuser']:10.2f}x "
               f"{lat[1]*1e3:8.0f}ms {lat[100]*1e3:9.1f}ms")
-        last = module
+    last = modules["hgpmp"]
     every, n_eval = int(base.experiment.eval.every), int(base.experiment.eval.n_tasks)
     cond = task.eval_conditions(n_eval, 0)
     t_eval = median(lambda: metrics_of(last, plan_tasks(last, cond)), 2)
