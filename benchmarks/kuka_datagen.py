@@ -1,7 +1,7 @@
 """Throughput of KUKA demo generation: valid demos per second (target ≥ 5 on 2 cores).
 
     .venv/bin/python benchmarks/kuka_datagen.py [--n 200] [--workers 1 2] [--seed 0]
-    .venv/bin/python benchmarks/kuka_datagen.py --workers --oracle [--figure PATH]
+    .venv/bin/python benchmarks/kuka_datagen.py --workers --oracle [--figure PATH] [--rrd PATH]
 
 Each run generates ``n`` valid demos (scripting, IK, pybullet replay and validation,
 no disk I/O) and prints wall time, valid demos/s, attempts/s and the acceptance rate.
@@ -42,7 +42,7 @@ def throughput(task: KukaTask, n: int, seed: int, workers: list[int]) -> None:
               f"x{rate / base:.2f} vs workers={workers[0]}")
 
 
-def oracle(task: KukaTask, figure: Path | None) -> None:
+def oracle(task: KukaTask, figure: Path | None, rrd: Path | None = None) -> None:
     t0 = time.perf_counter()
     cond = task.eval_conditions()
     print(f"eval_conditions({len(cond['q0'])}): {time.perf_counter() - t0:.2f} s")
@@ -68,6 +68,14 @@ def oracle(task: KukaTask, figure: Path | None) -> None:
         sel = {k: v[pick] if isinstance(v, np.ndarray) and v.ndim and len(v) == len(joints)
                else v for k, v in plans.items()}
         print(f"figure: {task.plot_plans(sel, figure, max_plans=len(pick))}")
+    if rrd is not None:  # the scripted plans stacking, for hdiff-replay
+        from hdiff.tracking import open_recording
+
+        first = {k: v[:4] if isinstance(v, np.ndarray) and v.ndim and len(v) == len(joints)
+                 else v for k, v in plans.items()}
+        with open_recording("hdiff-kuka-scripted", rrd) as rec:
+            task.log_rerun(first, rec)
+        print(f"recording: {rrd}")
 
 
 def main() -> None:
@@ -77,12 +85,14 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--oracle", action="store_true")
     parser.add_argument("--figure", type=Path, default=None)
+    parser.add_argument("--rrd", type=Path, default=None,
+                        help="with --oracle: write a Rerun recording of 4 scripted plans")
     args = parser.parse_args()
     task = get_task(OmegaConf.load(CONF))
     if args.workers:
         throughput(task, args.n, args.seed, args.workers)
     if args.oracle:
-        oracle(task, args.figure)
+        oracle(task, args.figure, args.rrd)
 
 
 if __name__ == "__main__":
