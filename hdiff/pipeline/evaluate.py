@@ -44,8 +44,7 @@ def plan_tasks(planner, conditions: dict[str, np.ndarray], seed: int = 0,
 
 def metrics_of(planner, result: dict[str, Any], closed_loop: bool = False) -> dict[str, float]:
     task = planner.task
-    scores = task.score(result["plans"], closed_loop=closed_loop) if closed_loop else \
-        task.score(result["plans"])
+    scores = task.score(result["plans"], closed_loop=closed_loop)
     out = {f"eval/{k}": float(v) for k, v in scores.items() if np.isscalar(v)}
     out["eval/dataset_roughness"] = float(planner.config["stats"]["dataset_roughness"])
     out["eval/plan_seconds"] = float(result["seconds_per_plan"])

@@ -17,6 +17,7 @@ from hdiff.planners import checkpoints
 from hdiff.tracking import (
     client,
     download_artifact,
+    get_or_create_experiment,
     get_run,
     log_file,
     log_metrics,
@@ -44,8 +45,9 @@ def resolve_model(run: str, cfg: DictConfig) -> Path:
 
 
 def load_with_upper(run: str, cfg: DictConfig):
-    planner = checkpoints.load(resolve_model(run, cfg), expect_task=cfg.get("expect_task"))
-    ref = checkpoints.read(resolve_model(run, cfg)).get("upper")
+    path = resolve_model(run, cfg)
+    planner = checkpoints.load(path, expect_task=cfg.get("expect_task"))
+    ref = checkpoints.read(path).get("upper")
     if getattr(planner, "needs_upper", False):
         if ref is None:
             raise ValueError(f"model {run} needs an upper level but names none; retrain it.")
@@ -67,7 +69,6 @@ def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks
     mlc = client(uri)
     tags = {f"{TAG}task": task.cfg.name, f"{TAG}method": planner.name,
             f"{TAG}seed": str(cfg.seed), f"{TAG}scale": str(exp.name), f"{TAG}role": "eval"}
-    experiment_id = None
     if train_run_id is not None:
         parent = get_run(train_run_id, uri)
         experiment_id = parent.info.experiment_id
@@ -77,8 +78,6 @@ def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks
                               f"{TAG}ablation"}
                      or k.startswith(f"{TAG}sweep.")})
     else:
-        from hdiff.tracking import get_or_create_experiment
-
         experiment_id = get_or_create_experiment(cfg.mlflow_experiment, uri)
     run = retry_locked(lambda: mlc.create_run(
         experiment_id, tags=tags, run_name=f"{task.cfg.name}/{planner.name}/eval"))

@@ -25,7 +25,7 @@ from omegaconf import DictConfig, OmegaConf
 from hdiff.pipeline.callbacks import EvalCallback, LastCheckpoint
 from hdiff.pipeline.config import lower_config, upper_config, validate
 from hdiff.pipeline.data import load_dataset
-from hdiff.pipeline.evaluate_run import evaluate_and_log
+from hdiff.pipeline.evaluate_run import evaluate_and_log, resolve_model
 from hdiff.pipeline.sweep import exclusive, sweep_parent
 from hdiff.planners import checkpoints
 from hdiff.planners.registry import planner_class
@@ -167,8 +167,6 @@ def _progress(cfg: DictConfig) -> bool:
 def ensure_upper(cfg: DictConfig, task, dataset, stats: dict) -> tuple[dict, UpperPlanner]:
     """The upper level of ``upper_run`` (run id or model path), else train/reuse one."""
     if cfg.upper_run:
-        from hdiff.pipeline.evaluate_run import resolve_model
-
         path = resolve_model(str(cfg.upper_run), cfg)
         upper = checkpoints.load(path, expect_task=cfg.task.name)
         if not isinstance(upper, UpperPlanner):
