@@ -7,6 +7,9 @@
 * roughness (AR): mean ||p_{t+1} - p_t|| (world units per step).
 * velocity_mae: mean over plans, steps and both axes of |v_t - (p_{t+1} - p_t) / dt|,
   in world units per second (dt = 0.01; v_t is the plan's velocity channel).
+* waypoint_collision_rate (hierarchical plans, which carry ``waypoints``): the fraction of
+  plans with an upper-level waypoint where the ball penetrates a wall, a plan the lower
+  level can only follow into the wall or leave.
 * closed loop: the plan is tracked in the MuJoCo PointMaze with Diffuser's controller
   a_t = (p*_{t+1} - p_t) + (v*_{t+1} - v_t) (beyond the plan: its last position at rest)
   for D4RL's episode length (300 / 600 / 800); the return R counts the steps ending within
@@ -92,6 +95,10 @@ def score(plans: dict[str, np.ndarray], goal_tolerance: float = GOAL_TOLERANCE,
         "roughness": float(np.linalg.norm(np.diff(pos, axis=1), axis=-1).mean()),
         "velocity_mae": float(np.abs(vel[:, :-1] - fd).mean()),
     }
+    if "waypoints" in plans:
+        wp = np.asarray(plans["waypoints"], dtype=np.float64)[..., :2]
+        out["waypoint_collision_rate"] = float(np.mean(
+            [penetration(maze, w).max() > collision_tolerance for w in wp]))
     if dataset_roughness is not None:
         out["dataset_roughness"] = float(dataset_roughness)
     if closed_loop:

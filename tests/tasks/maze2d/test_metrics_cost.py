@@ -95,6 +95,18 @@ def test_roughness_and_velocity_mae_known_answers():
     assert m["success_rate"] == 1.0
 
 
+def test_waypoint_collision_rate_counts_plans_with_a_waypoint_in_a_wall():
+    path = smoothed_bfs_path(UMAZE, (1, 1), (3, 1))
+    one = plans_of(path, path[-1])
+    assert "waypoint_collision_rate" not in score(one)
+    plans = {k: v if k == "maze" else np.repeat(v, 2, axis=0) for k, v in one.items()}
+    free = path[[40, 120, 200]]
+    inside = free.copy()
+    inside[1] = (-1.0, 0.2)                             # 0.3 deep in wall (2, 1)
+    plans["waypoints"] = np.concatenate([np.stack([free, inside]), np.zeros((2, 3, 2))], -1)
+    assert score(plans)["waypoint_collision_rate"] == 0.5
+
+
 def test_densify_bounds_spacing():
     pts = densify(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.5]]), 0.01)
     assert np.linalg.norm(np.diff(pts, axis=0), axis=-1).max() <= 0.01 + 1e-12
