@@ -1,4 +1,4 @@
-# hdiff-eval run=<MLflow run id | path/to/planner.pt> [n_tasks=100]
+# hdiff-eval run=<MLflow run id | path/to/planner.pt> [n_tasks=100] [upper_run=<id | .pt>]
 defaults:
   - experiment: cpu
   - hydra: quiet
@@ -8,6 +8,7 @@ run: ???
 n_tasks: 100
 seed: 0
 closed_loop: true
+upper_run: null             # KeyCond/hgpmp: evaluate with this upper level instead
 expect_task: null           # e.g. maze2d_umaze: refuse a checkpoint of another task
 tracking_uri: null
 mlflow_experiment: hdiff

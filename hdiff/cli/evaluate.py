@@ -1,4 +1,9 @@
-"""``hdiff-eval run=<MLflow run id | planner.pt> n_tasks=100``."""
+"""``hdiff-eval run=<MLflow run id | planner.pt> n_tasks=100 [upper_run=<id | planner.pt>]``.
+
+With ``upper_run`` a KeyCond/hgpmp lower level is evaluated with another upper level: the
+evaluation is then a run of its own (tags ``hdiff.lower_run``, ``hdiff.upper_run``), not
+the training run's final evaluation, so the sweep tables keep the original pair.
+"""
 
 from __future__ import annotations
 
@@ -10,14 +15,9 @@ from hdiff.cli import CONF_DIR
 
 @hydra.main(config_path=str(CONF_DIR), config_name="eval", version_base="1.3")
 def run(cfg: DictConfig) -> None:
-    from pathlib import Path
+    from hdiff.pipeline.evaluate_run import run_evaluation
 
-    from hdiff.pipeline.evaluate_run import evaluate_and_log, load_with_upper
-
-    planner = load_with_upper(str(cfg.run), cfg)
-    train_run = None if Path(str(cfg.run)).suffix == ".pt" else str(cfg.run)
-    cfg.experiment.eval.closed_loop = cfg.closed_loop
-    evaluate_and_log(planner, cfg, train_run, int(cfg.n_tasks))
+    run_evaluation(cfg)
 
 
 def main() -> None:

@@ -14,6 +14,7 @@ from omegaconf import DictConfig
 
 from hdiff.pipeline.evaluate import metrics_of, plan_tasks, write_artifacts
 from hdiff.planners import checkpoints
+from hdiff.planners.upper import UpperPlanner
 from hdiff.tracking import (
     client,
     download_artifact,
@@ -45,22 +46,31 @@ def resolve_model(run: str, cfg: DictConfig) -> Path:
 
 
 def load_with_upper(run: str, cfg: DictConfig):
+    """The planner of ``run``, with its own upper level or ``cfg.upper_run`` (if set)."""
     path = resolve_model(run, cfg)
     planner = checkpoints.load(path, expect_task=cfg.get("expect_task"))
-    ref = checkpoints.read(path).get("upper")
-    if getattr(planner, "needs_upper", False):
-        if ref is None:
-            raise ValueError(f"model {run} needs an upper level but names none; retrain it.")
-        model = Path(ref["model"])
-        if not model.is_file():
-            model = resolve_model(ref["run_id"], cfg)
-        checkpoints.attach_upper(planner, checkpoints.load(model,
-                                                           planner.config["task"]["name"]))
+    other = cfg.get("upper_run")
+    if not getattr(planner, "needs_upper", False):
+        if other:
+            raise ValueError(f"{planner.name} has no upper level; drop upper_run={other}.")
+        return planner
+    ref = {"run_id": str(other), "model": ""} if other else checkpoints.read(path).get("upper")
+    if ref is None:
+        raise ValueError(f"model {run} needs an upper level but names none; retrain it.")
+    model = Path(ref["model"])
+    if not model.is_file():
+        model = resolve_model(ref["run_id"], cfg)
+    upper = checkpoints.load(model, planner.config["task"]["name"])
+    if not isinstance(upper, UpperPlanner):
+        raise ValueError(f"upper_run={other} is a {upper.name} model, not an upper level.")
+    checkpoints.attach_upper(planner, upper)
     return planner
 
 
-def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks: int
-                     ) -> dict[str, Any]:
+def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks: int,
+                     tags: dict[str, str] | None = None) -> dict[str, Any]:
+    """Plan and score ``n_tasks`` tasks in an evaluation run: a child of ``train_run_id``
+    (its final evaluation), or a run of its own in ``cfg.mlflow_experiment``."""
     task, exp = planner.task, cfg.experiment
     conditions = task.eval_conditions(n_tasks, int(task.cfg.eval.seed))
     result = plan_tasks(planner, conditions, seed=int(cfg.seed), return_chain=True)
@@ -68,7 +78,8 @@ def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks
     uri = resolve_tracking_uri(cfg.tracking_uri)
     mlc = client(uri)
     tags = {f"{TAG}task": task.cfg.name, f"{TAG}method": planner.name,
-            f"{TAG}seed": str(cfg.seed), f"{TAG}scale": str(exp.name), f"{TAG}role": "eval"}
+            f"{TAG}seed": str(cfg.seed), f"{TAG}scale": str(exp.name), f"{TAG}role": "eval",
+            **(tags or {})}
     if train_run_id is not None:
         parent = get_run(train_run_id, uri)
         experiment_id = parent.info.experiment_id
@@ -93,3 +104,18 @@ def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks
           + ", ".join(f"{k.split('/')[-1]}={v:.4g}" for k, v in metrics.items()))
     print(f"[hdiff] artifacts in {out_dir.resolve()}")
     return {"eval_run_id": run_id, "metrics": metrics, "out_dir": str(out_dir)}
+
+
+def run_evaluation(cfg: DictConfig) -> dict[str, Any]:
+    """``hdiff-eval``: the final evaluation of ``cfg.run`` (a child of its training run),
+    or, with ``cfg.upper_run``, the lower level evaluated with that upper level in a run of
+    its own (tags ``hdiff.lower_run`` and ``hdiff.upper_run``), which leaves the training
+    run's own evaluation, and so the sweep tables, as they were."""
+    planner = load_with_upper(str(cfg.run), cfg)
+    train_run = None if Path(str(cfg.run)).suffix == ".pt" else str(cfg.run)
+    cfg.experiment.eval.closed_loop = cfg.closed_loop
+    tags = None
+    if cfg.upper_run:
+        tags = {f"{TAG}lower_run": str(cfg.run), f"{TAG}upper_run": str(cfg.upper_run)}
+        train_run = None
+    return evaluate_and_log(planner, cfg, train_run, int(cfg.n_tasks), tags)

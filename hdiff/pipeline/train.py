@@ -46,11 +46,20 @@ from hdiff.tracking.resume import ResumingMLFlowLogger
 TAG = "hdiff."
 
 
-def identity(config: dict[str, Any], role: str, exp: dict[str, Any]) -> str:
-    """Hash of what defines a model (not its derived stats): resumes and reuse key on it."""
+def identity(config: dict[str, Any], role: str, exp: dict[str, Any],
+             upper_run: str | None = None) -> str:
+    """Hash of what defines a run (not its derived stats): resumes and reuse key on it.
+
+    The role's own step count counts, and a lower level's hash includes the run id of
+    the upper level it is evaluated with, so changing ``experiment.upper`` never reuses
+    an evaluation made with another upper level.
+    """
     keep = {k: v for k, v in config.items() if k != "stats"}
-    blob = json.dumps({"role": role, "config": keep, "steps": exp["steps"],
-                       "batch_size": exp["batch_size"]}, sort_keys=True, default=str)
+    steps = exp["upper"]["steps"] if role == "upper" else exp["steps"]
+    what = {"role": role, "config": keep, "steps": steps, "batch_size": exp["batch_size"]}
+    if upper_run is not None:
+        what["upper_run"] = upper_run
+    blob = json.dumps(what, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -77,7 +86,7 @@ def fit(module, cfg: DictConfig, role: str, dataset, upper_ref: dict | None = No
     sweep jobs that share it train it once and the others reuse it.
     """
     exp = OmegaConf.to_container(cfg.experiment, resolve=True)
-    ident = identity(module.config, role, exp)
+    ident = identity(module.config, role, exp, upper_ref["run_id"] if upper_ref else None)
     runs_dir = Path(cfg.runs_dir).resolve()
     lock = exclusive(runs_dir / ".locks", ident) if role == "upper" else nullcontext()
     with lock:

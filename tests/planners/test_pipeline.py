@@ -82,6 +82,50 @@ def test_upper_level_is_shared_between_keycond_and_hgpmp(trained):
     assert trained["diffuser_keycond"]["upper_run_id"] == trained["hgpmp"]["upper_run_id"]
 
 
+@pytest.fixture(scope="module")
+def longer_upper(workdir, trained):
+    """hgpmp again, its upper level trained for 5 steps instead of 4."""
+    return run_training(make_cfg(workdir, "method=hgpmp", "resume=true",
+                                 "experiment.upper.steps=5"))
+
+
+def test_other_upper_steps_train_a_new_upper_and_a_new_hierarchical_run(
+        workdir, trained, longer_upper):
+    again = run_training(make_cfg(workdir, "method=hgpmp", "resume=true"))
+    assert again["train_run_id"] == trained["hgpmp"]["train_run_id"]  # same config: reused
+    assert longer_upper["upper_run_id"] != trained["hgpmp"]["upper_run_id"]
+    assert longer_upper["train_run_id"] != trained["hgpmp"]["train_run_id"]
+    mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
+    steps = [m.step for m in mlc.get_metric_history(longer_upper["upper_run_id"],
+                                                    "upper/loss")]
+    assert max(steps) == 4  # 5 steps, logged 0..4
+
+
+def test_eval_with_another_upper_level_is_a_run_of_its_own(workdir, trained, longer_upper):
+    from hdiff.pipeline.evaluate_run import load_with_upper, run_evaluation
+    from hdiff.planners import checkpoints
+
+    lower, upper = trained["hgpmp"]["train_run_id"], longer_upper["upper_run_id"]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=[
+            f"run={lower}", f"upper_run={upper}", "experiment=smoke", "n_tasks=3",
+            "closed_loop=false", f"tracking_uri=sqlite:///{workdir / 'mlflow.db'}",
+            f"runs_dir={workdir / 'runs'}"])
+    out = run_evaluation(cfg)
+    mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
+    tags = mlc.get_run(out["eval_run_id"]).data.tags
+    assert tags["hdiff.lower_run"] == lower and tags["hdiff.upper_run"] == upper
+    assert "mlflow.parentRunId" not in tags
+    assert mlc.get_run(lower).data.tags["hdiff.eval_run"] == trained["hgpmp"]["eval_run_id"]
+    used = load_with_upper(lower, cfg).upper.state_dict()
+    for ref, same in ((longer_upper, True), (trained["hgpmp"], False)):
+        weights = checkpoints.load(Path(workdir / "runs" / ref["upper_run_id"] / "planner.pt"))
+        assert all(torch.equal(v, weights.state_dict()[k]) for k, v in used.items()) == same
+    cfg.run = trained["diffuser"]["train_run_id"]
+    with pytest.raises(ValueError, match="has no upper level"):
+        run_evaluation(cfg)
+
+
 def test_resume_continues_the_step_count(workdir):
     import lightning as L
 
