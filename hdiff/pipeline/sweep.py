@@ -13,6 +13,7 @@ import fcntl
 from contextlib import contextmanager
 from pathlib import Path
 
+from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
@@ -24,7 +25,8 @@ TAG = "hdiff."
 def sweep_parent(uri: str, experiment_id: str, name: str,
                  grid: dict[str, str] | None = None) -> str:
     """Run id of the sweep's parent run, created on first use (with the sweep ``grid`` as
-    params ``sweep.params.<key>``, so the analysis can list jobs that never started)."""
+    params ``sweep.params.<key>``, so the analysis can list jobs that never started; a
+    later launch with another grid keeps the first one: pass ``hdiff-report --tasks ...``)."""
     mlc = client(uri)
     flt = f"tags.`{TAG}sweep` = '{name}' and tags.`{TAG}role` = 'sweep'"
     found = retry_locked(lambda: mlc.search_runs([experiment_id], filter_string=flt,
@@ -41,6 +43,19 @@ def sweep_parent(uri: str, experiment_id: str, name: str,
     return run.info.run_id
 
 
+def launch_grid(params, overrides) -> dict[str, str]:
+    """The grid a launch runs: the file's ``hydra.sweeper.params`` with the command line's
+    values for the same keys, and the command line's own sweeps (``task=a,b``)."""
+    grid = {str(k).lstrip("+"): str(v) for k, v in params.items()}
+    for ov in OverridesParser.create().parse_overrides([str(o) for o in overrides]):
+        key = ov.key_or_group.lstrip("+")
+        if ov.is_sweep_override():
+            grid[key] = ",".join(ov.sweep_string_iterator())
+        elif key in grid:
+            grid[key] = ov.get_value_element_as_str()
+    return grid
+
+
 class SweepParent(Callback):
     """Hydra callback: create the parent run once, in the launching process."""
 
@@ -49,8 +64,8 @@ class SweepParent(Callback):
             raise ValueError("a sweep config needs `sweep: <name>` to tag its runs.")
         uri = resolve_tracking_uri(config.tracking_uri)
         exp = get_or_create_experiment(config.mlflow_experiment, uri)
-        grid = {str(k).lstrip("+"): str(v)
-                for k, v in config.hydra.sweeper.get("params", {}).items()}
+        grid = launch_grid(config.hydra.sweeper.get("params", {}),
+                           config.hydra.overrides.task)
         run_id = sweep_parent(uri, exp, str(config.sweep), grid)
         print(f"[hdiff] sweep {config.sweep}: parent MLflow run {run_id}")
 

@@ -15,6 +15,7 @@ from mlflow import MlflowClient
 from omegaconf import OmegaConf
 
 from hdiff.cli import CONF_DIR
+from hdiff.pipeline.sweep import launch_grid
 
 SWEEPS = CONF_DIR.parent / "sweeps"
 FILES = sorted(p.stem for p in SWEEPS.glob("*.yaml"))
@@ -95,8 +96,7 @@ def test_table1_two_parallel_jobs_land_and_relaunch_skips(workdir):
     ("training_efficiency", ["hydra.sweeper.params.task=kuka_stack",
                              "hydra.sweeper.params.seed=0",
                              "hydra.sweeper.params.method='diffuser,hgpmp'"]),
-    ("ablations", ["hydra.sweeper.params.seed=0",
-                   "hydra.sweeper.params.ablation='isotropic_noise,waypoints_4'"]),
+    ("ablations", ["seed=0", "ablation=isotropic_noise,waypoints_4"]),  # command-line form
 ])
 def test_two_tiny_jobs_per_sweep(workdir, name, grid):
     launch(workdir, name, *grid)
@@ -105,3 +105,13 @@ def test_two_tiny_jobs_per_sweep(workdir, name, grid):
     if name == "ablations":
         assert {r.data.tags["hdiff.ablation"] for r in runs} == {"isotropic_noise",
                                                                  "waypoints_4"}
+        mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
+        parent = mlc.get_run(runs[0].data.tags["mlflow.parentRunId"]).data.params
+        assert parent["sweep.params.ablation"] == "isotropic_noise,waypoints_4"
+        assert parent["sweep.params.seed"] == "0"
+
+
+def test_launch_grid_takes_the_command_line_values():
+    params = OmegaConf.create({"task": "a,b,c", "method": "x,y", "seed": "0,1,2"})
+    grid = launch_grid(params, ["task=a,c", "experiment=cpu", "seed=0", "+extra=1,2"])
+    assert grid == {"task": "a,c", "method": "x,y", "seed": "0", "extra": "1,2"}
