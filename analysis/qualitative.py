@@ -24,11 +24,9 @@ import numpy as np  # noqa: E402
 
 from analysis.figures import save_figure  # noqa: E402
 from analysis.paper import method_label  # noqa: E402
-from analysis.table_velocity import per_plan_velocity_mae  # noqa: E402
 from hdiff.tracking import DIFFUSION_TIMELINE, download_artifact  # noqa: E402
 
 CHAIN_ENTITY = "/denoising"
-BLOCK_COLORS = ("tab:red", "tab:green", "tab:blue", "tab:orange", "tab:purple", "tab:brown")
 
 
 def load_plans(tracking_uri: str, eval_run_id: str, cache_dir: Path) -> dict[str, np.ndarray]:
@@ -90,8 +88,7 @@ def velocity_figure(plans_by_method: Mapping[str, Mapping[str, np.ndarray]], pat
         pos = np.asarray(plans["positions"][b], dtype=np.float64)
         vel = np.asarray(plans["velocities"][b], dtype=np.float64)
         fd = np.diff(pos, axis=0) / float(plans["dt"])
-        mae = per_plan_velocity_mae({k: plans[k][b:b + 1] if k != "dt" else plans[k]
-                                     for k in ("positions", "velocities", "dt")})[0]
+        mae = np.abs(vel[:-1] - fd).mean()
         t = np.arange(len(pos))
         for row, axis in enumerate("xy"):
             ax = axes[row, col]
@@ -112,11 +109,11 @@ def velocity_figure(plans_by_method: Mapping[str, Mapping[str, np.ndarray]], pat
 def maze_samples_figure(plans_by_method: Mapping[str, Mapping[str, np.ndarray]],
                         path_stem: Path, n_plans: int = 4, title: str | None = None
                         ) -> list[Path]:
-    """Rows: methods; columns: the first ``n_plans`` evaluation tasks, drawn on the maze with
-    start (green), goal (red star), upper-level waypoints (orange x) and the path coloured by
-    time; the panel title says whether the plan succeeded."""
+    """Rows: methods; columns: the first ``n_plans`` evaluation tasks, each drawn by
+    :func:`hdiff.tasks.maze2d.plotting.draw_plan` (start green, goal red star, upper-level
+    waypoints orange x, path coloured by time); the panel title says whether it succeeded."""
     from hdiff.tasks.maze2d.metrics import maze_of
-    from hdiff.tasks.maze2d.plotting import draw_maze
+    from hdiff.tasks.maze2d.plotting import draw_plan
 
     if not plans_by_method:
         raise ValueError("no Maze2D plans to draw; pass at least one method's plans.npz")
@@ -129,15 +126,7 @@ def maze_samples_figure(plans_by_method: Mapping[str, Mapping[str, np.ndarray]],
         maze = maze_of(plans)
         for b in range(n):
             ax = axes[row, b]
-            draw_maze(ax, maze)
-            pos = np.asarray(plans["positions"][b])
-            ax.scatter(pos[:, 0], pos[:, 1], c=np.linspace(0, 1, len(pos)), cmap="viridis",
-                       s=2)
-            ax.plot(*plans["starts"][b][:2], "o", color="tab:green", ms=6)
-            ax.plot(*plans["goals"][b][:2], "*", color="tab:red", ms=10)
-            if "waypoints" in plans:
-                wp = np.asarray(plans["waypoints"][b])
-                ax.plot(wp[:, 0], wp[:, 1], "x", color="tab:orange", ms=5)
+            draw_plan(ax, maze, plans, b, marker_scale=0.8)
             verdict = ""
             if "success" in plans:
                 verdict = " ok" if bool(plans["success"][b]) else " fail"
@@ -156,6 +145,7 @@ def kuka_samples_figure(plans_by_method: Mapping[str, Mapping[str, np.ndarray]],
     initial arm (grey), the end-effector path (cyan) and the blocks (grasp block o, release
     block s); the title says whether the plan succeeded."""
     from hdiff.tasks.kuka.kinematics import ee_position_np, link_origins_np
+    from hdiff.tasks.kuka.viz import draw_scene
 
     if not plans_by_method:
         raise ValueError("no KUKA plans to draw; pass at least one method's plans.npz")
@@ -167,24 +157,13 @@ def kuka_samples_figure(plans_by_method: Mapping[str, Mapping[str, np.ndarray]],
             plans = plans_by_method[method]
             ax = fig.add_subplot(n, len(methods), row * len(methods) + col + 1, projection="3d")
             joints = np.asarray(plans["joints"][row], dtype=np.float64)
-            arm = link_origins_np(joints[0])
-            ee = ee_position_np(joints)
-            ax.plot(*arm.T, "-o", color="0.45", lw=2, ms=2)
-            ax.plot(*ee.T, color="tab:cyan", lw=1.2)
-            for k, block in enumerate(np.asarray(plans["blocks"][row])):
-                mark = "o" if k == int(plans["grasp_block"][row]) else (
-                    "s" if k == int(plans["release_block"][row]) else "^")
-                ax.scatter(*block[:3], color=BLOCK_COLORS[k % len(BLOCK_COLORS)], marker=mark,
-                           s=40, depthshade=False)
-            ax.set_xlim(-0.8, 0.8)
-            ax.set_ylim(-0.8, 0.8)
-            ax.set_zlim(0.0, 0.9)
-            ax.set_box_aspect((1.6, 1.6, 0.9))
-            ax.tick_params(labelsize=5)
             verdict = ""
             if "success" in plans:
                 verdict = " ok" if bool(plans["success"][row]) else " fail"
-            ax.set_title(f"{method_label(method)}: task {row}{verdict}", fontsize=8)
+            draw_scene(ax, link_origins_np(joints[0]), ee_position_np(joints),
+                       plans["blocks"][row], int(plans["grasp_block"][row]),
+                       int(plans["release_block"][row]),
+                       f"{method_label(method)}: task {row}{verdict}", labelsize=5)
     if title:
         fig.suptitle(title)
     fig.tight_layout()

@@ -18,14 +18,12 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from analysis.paper import order_methods, order_tasks
-from hdiff.tracking import client, resolve_tracking_uri, retry_locked
+from hdiff.tracking import PARENT, TAG, client, resolve_tracking_uri, retry_locked
 
 if TYPE_CHECKING:
     from mlflow import MlflowClient
     from mlflow.entities import Run
 
-TAG = "hdiff."
-PARENT = "mlflow.parentRunId"
 #: the tasks a final evaluation has when the run records no count (the paper's protocol)
 DEFAULT_TRIALS = 100
 

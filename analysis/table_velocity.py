@@ -27,10 +27,9 @@ def per_plan_velocity_mae(plans: Mapping[str, np.ndarray]) -> np.ndarray:
     for key in ("positions", "velocities", "dt"):
         if key not in plans:
             raise ValueError(f"plans lack {key!r}; pass a Maze2D plans.npz from hdiff-eval")
-    pos = np.asarray(plans["positions"], dtype=np.float64)
-    vel = np.asarray(plans["velocities"], dtype=np.float64)
-    fd = np.diff(pos, axis=1) / float(plans["dt"])
-    return np.abs(vel[:, :-1] - fd).mean(axis=(1, 2))
+    from hdiff.tasks.maze2d.metrics import velocity_mae_per_plan
+
+    return velocity_mae_per_plan(plans["positions"], plans["velocities"], float(plans["dt"]))
 
 
 def velocity_table(runs: RunSet, per_plan: Mapping[str, np.ndarray] | None = None) -> Table:

@@ -16,6 +16,8 @@ from hdiff.pipeline.evaluate import metrics_of, plan_tasks, write_artifacts
 from hdiff.planners import checkpoints
 from hdiff.planners.upper import UpperPlanner
 from hdiff.tracking import (
+    PARENT,
+    TAG,
     client,
     download_artifact,
     get_or_create_experiment,
@@ -25,8 +27,6 @@ from hdiff.tracking import (
     resolve_tracking_uri,
     retry_locked,
 )
-
-TAG = "hdiff."
 
 
 def resolve_model(run: str, cfg: DictConfig) -> Path:
@@ -41,7 +41,6 @@ def resolve_model(run: str, cfg: DictConfig) -> Path:
     if local.is_file():
         return local
     uri = resolve_tracking_uri(cfg.tracking_uri)
-    get_run(run, uri)
     return download_artifact(run, "model/planner.pt", Path(cfg.runs_dir) / run, uri)
 
 
@@ -83,7 +82,7 @@ def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks
     if train_run_id is not None:
         parent = get_run(train_run_id, uri)
         experiment_id = parent.info.experiment_id
-        tags["mlflow.parentRunId"] = train_run_id
+        tags[PARENT] = train_run_id
         tags.update({k: v for k, v in parent.data.tags.items()
                      if k in {f"{TAG}seed", f"{TAG}scale", f"{TAG}upper_run", f"{TAG}sweep",
                               f"{TAG}ablation"}

@@ -17,9 +17,13 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
-from hdiff.tracking import client, get_or_create_experiment, resolve_tracking_uri, retry_locked
-
-TAG = "hdiff."
+from hdiff.tracking import (
+    TAG,
+    client,
+    get_or_create_experiment,
+    resolve_tracking_uri,
+    retry_locked,
+)
 
 
 def sweep_parent(uri: str, experiment_id: str, name: str,

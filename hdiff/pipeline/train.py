@@ -33,17 +33,18 @@ from hdiff.planners.stats import dataset_stats
 from hdiff.planners.upper import UpperPlanner
 from hdiff.tasks import get_task
 from hdiff.tracking import (
+    PARENT,
+    TAG,
     client,
     flatten_config,
     get_or_create_experiment,
+    get_run,
     log_file,
     log_params,
     resolve_tracking_uri,
     retry_locked,
 )
 from hdiff.tracking.resume import ResumingMLFlowLogger
-
-TAG = "hdiff."
 
 
 def identity(config: dict[str, Any], role: str, exp: dict[str, Any],
@@ -122,7 +123,7 @@ def _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir) -> dict[st
     if cfg.get("sweep") and run_id is None:
         name = str(cfg.sweep)
         tags.update({f"{TAG}sweep": name, f"{TAG}sweep.{name}": "1",
-                     "mlflow.parentRunId": sweep_parent(uri, exp_id, name)})
+                     PARENT: sweep_parent(uri, exp_id, name)})
     logger = ResumingMLFlowLogger(
         experiment_name=cfg.mlflow_experiment, tracking_uri=uri, run_id=run_id,
         run_name=f"{cfg.task.name}/{method}/s{cfg.seed}/{exp['name']}",
@@ -208,8 +209,8 @@ def run_training(cfg: DictConfig) -> dict[str, Any]:
     ref = fit(module, cfg, "lower", dataset, upper_ref)
     out: dict[str, Any] = {"train_run_id": ref["run_id"], "model": ref["model"],
                            "upper_run_id": upper_ref["run_id"] if upper_ref else None}
-    done = ref["reused"] and f"{TAG}eval_run" in retry_locked(lambda: client(
-        resolve_tracking_uri(cfg.tracking_uri)).get_run(ref["run_id"])).data.tags
+    done = ref["reused"] and (
+        f"{TAG}eval_run" in get_run(ref["run_id"], cfg.tracking_uri).data.tags)
     if cfg.experiment.eval.final_tasks and not done:
         module = checkpoints.load(Path(ref["model"]), expect_task=cfg.task.name)
         if upper is not None:

@@ -13,6 +13,8 @@ from hdiff.tracking.recording import (
 )
 from hdiff.tracking.store import (
     DEFAULT_TRACKING_URI,
+    PARENT,
+    TAG,
     client,
     default_artifact_location,
     download_artifact,
@@ -31,6 +33,8 @@ from hdiff.tracking.store import (
 __all__ = [
     "DEFAULT_TRACKING_URI",
     "DIFFUSION_TIMELINE",
+    "PARENT",
+    "TAG",
     "client",
     "close_recording",
     "default_artifact_location",

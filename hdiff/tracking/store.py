@@ -38,6 +38,10 @@ if TYPE_CHECKING:
     from mlflow.entities import Run
 
 DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
+#: prefix of every hdiff tag (``hdiff.task``, ``hdiff.sweep``, ...)
+TAG = "hdiff."
+#: MLflow's tag linking a child run to its parent
+PARENT = "mlflow.parentRunId"
 ARTIFACT_DIR = "mlartifacts"
 #: MLflow's limit on a param value (mlflow.utils.validation.MAX_PARAM_VAL_LENGTH)
 MAX_PARAM_VALUE_LENGTH = 6000

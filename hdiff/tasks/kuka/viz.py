@@ -39,6 +39,24 @@ def _frames(plans: dict[str, np.ndarray], i: int) -> list[tuple[str, int]]:
     return out
 
 
+def draw_scene(ax, arm: np.ndarray, ee_path: np.ndarray, blocks: np.ndarray, grasp: int,
+               release: int, title: str, labelsize: int = 6) -> None:
+    """One 3-D panel: the arm polyline (link origins), the tool path and the blocks (grasp
+    block o, release block s, others ^) in the workspace box."""
+    ax.plot(*np.asarray(arm).T, "-o", color="0.3", lw=2.5, ms=3)
+    ax.plot(*np.asarray(ee_path).T, color="tab:cyan", lw=1.2)
+    for k, block in enumerate(np.asarray(blocks)):
+        mark = "o" if k == grasp else ("s" if k == release else "^")
+        ax.scatter(*block[:3], color=BLOCK_COLORS[k % len(BLOCK_COLORS)], marker=mark, s=50,
+                   depthshade=False)
+    ax.set_xlim(-0.8, 0.8)
+    ax.set_ylim(-0.8, 0.8)
+    ax.set_zlim(0.0, 0.9)
+    ax.set_box_aspect((1.6, 1.6, 0.9))
+    ax.tick_params(labelsize=labelsize)
+    ax.set_title(title, fontsize=8)
+
+
 def plot_plans(plans: dict[str, np.ndarray], path: Path, max_plans: int = 8) -> Path:
     """One row per plan (initial, grasp, release frames): arm polyline, blocks (grasp block
     circled, release block squared), the tool path; title marks success."""
@@ -54,21 +72,10 @@ def plot_plans(plans: dict[str, np.ndarray], path: Path, max_plans: int = 8) -> 
         frames = _frames(plans, i)
         for c, (label, t) in enumerate(frames):
             ax = fig.add_subplot(n, 3, 3 * i + c + 1, projection="3d")
-            ax.plot(*origins[t].T, "-o", color="0.3", lw=3, ms=3)
-            ax.plot(*ee[: t + 1].T, color="tab:cyan", lw=1)
-            for k, pose in enumerate(motion[i, t]):
-                mark = "o" if k == plans["grasp_block"][i] else (
-                    "s" if k == plans["release_block"][i] else "^")
-                ax.scatter(*pose[:3], color=BLOCK_COLORS[k % len(BLOCK_COLORS)], marker=mark,
-                           s=60, depthshade=False)
-            ax.set_xlim(-0.8, 0.8)
-            ax.set_ylim(-0.8, 0.8)
-            ax.set_zlim(0.0, 0.9)
-            ax.set_box_aspect((1.6, 1.6, 0.9))
-            ax.tick_params(labelsize=6)
             verdict = "" if "success" not in plans else (
                 " (ok)" if plans["success"][i] else " (fail)")
-            ax.set_title(f"plan {i} {label}{verdict}", fontsize=8)
+            draw_scene(ax, origins[t], ee[: t + 1], motion[i, t], int(plans["grasp_block"][i]),
+                       int(plans["release_block"][i]), f"plan {i} {label}{verdict}")
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

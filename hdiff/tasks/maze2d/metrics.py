@@ -41,6 +41,13 @@ def max_penetration(maze: Maze, positions: np.ndarray, spacing: float = CHECK_SP
     return np.array([penetration(maze, densify(p, spacing), radius).max() for p in positions])
 
 
+def velocity_mae_per_plan(positions: np.ndarray, velocities: np.ndarray, dt: float = DT
+                          ) -> np.ndarray:
+    """(B,) mean over steps and axes of |v_t - (p_{t+1} - p_t) / dt| for each plan."""
+    fd = np.diff(np.asarray(positions, dtype=np.float64), axis=1) / float(dt)
+    return np.abs(np.asarray(velocities, dtype=np.float64)[:, :-1] - fd).mean(axis=(1, 2))
+
+
 def success(plans: dict[str, np.ndarray], goal_tolerance: float = GOAL_TOLERANCE,
             collision_tolerance: float = COLLISION_TOLERANCE) -> np.ndarray:
     """(B,) bool: goal reached and collision-free."""
@@ -84,7 +91,6 @@ def score(plans: dict[str, np.ndarray], goal_tolerance: float = GOAL_TOLERANCE,
     dist = np.linalg.norm(pos[:, -1] - plans["goals"], axis=-1)
     pen = max_penetration(maze, pos)
     ok = (dist <= goal_tolerance) & (pen <= collision_tolerance)
-    fd = np.diff(pos, axis=1) / DT
     out = {
         "success_rate": float(ok.mean()),
         "n_success": float(ok.sum()),
@@ -93,7 +99,7 @@ def score(plans: dict[str, np.ndarray], goal_tolerance: float = GOAL_TOLERANCE,
         "final_distance": float(dist.mean()),
         "max_penetration": float(pen.max()),
         "roughness": float(np.linalg.norm(np.diff(pos, axis=1), axis=-1).mean()),
-        "velocity_mae": float(np.abs(vel[:, :-1] - fd).mean()),
+        "velocity_mae": float(velocity_mae_per_plan(pos, vel).mean()),
     }
     if "waypoints" in plans:
         wp = np.asarray(plans["waypoints"], dtype=np.float64)[..., :2]

@@ -38,11 +38,31 @@ def _cov_ellipse(mean: np.ndarray, cov: np.ndarray, color: Any) -> Ellipse:
     return Ellipse(mean, w, h, angle=angle, fill=False, color=color, lw=0.8)
 
 
+def draw_plan(ax: Any, maze: Maze, plans: dict[str, np.ndarray], b: int,
+              marker_scale: float = 1.0) -> None:
+    """Plan ``b`` on the maze: path (coloured by time), start (o), goal (*), waypoints (x)
+    with 2-sigma ellipses from ``waypoint_cov`` ((B, n_wp, 2[, 2])) if given; a red end
+    marker flags a plan whose ``success`` is False."""
+    draw_maze(ax, maze)
+    pos = np.asarray(plans["positions"][b])
+    ax.scatter(pos[:, 0], pos[:, 1], c=np.linspace(0, 1, len(pos)), cmap="viridis",
+               s=3 * marker_scale)
+    ax.plot(*plans["starts"][b][:2], "o", color="tab:green", ms=7 * marker_scale)
+    ax.plot(*plans["goals"][b][:2], "*", color="tab:red", ms=11 * marker_scale)
+    if "waypoints" in plans:
+        wp = np.asarray(plans["waypoints"][b])
+        ax.plot(wp[:, 0], wp[:, 1], "x", color="tab:orange", ms=6 * marker_scale)
+        if "waypoint_cov" in plans:
+            for k in range(len(wp)):
+                ax.add_patch(_cov_ellipse(wp[k, :2], plans["waypoint_cov"][b][k],
+                                          "tab:orange"))
+    if "success" in plans and not bool(plans["success"][b]):
+        ax.plot(*pos[-1], "s", color="red", ms=5 * marker_scale)
+
+
 def plot_plans(plans: dict[str, np.ndarray], path: Path, max_plans: int = 8,
                title: str | None = None) -> Path:
-    """PNG of up to ``max_plans`` plans: path (coloured by time), start (o), goal (*),
-    waypoints (x) with 2-sigma ellipses from ``waypoint_cov`` ((B, n_wp, 2[, 2])) if given;
-    a red end marker flags a plan whose ``success`` is False."""
+    """PNG of up to ``max_plans`` plans, each drawn by :func:`draw_plan`."""
     maze = maze_of(plans)
     n = min(max_plans, len(plans["positions"]))
     cols = min(n, 4)
@@ -53,20 +73,7 @@ def plot_plans(plans: dict[str, np.ndarray], path: Path, max_plans: int = 8,
         if b >= n:
             ax.axis("off")
             continue
-        draw_maze(ax, maze)
-        pos = np.asarray(plans["positions"][b])
-        ax.scatter(pos[:, 0], pos[:, 1], c=np.linspace(0, 1, len(pos)), cmap="viridis", s=3)
-        ax.plot(*plans["starts"][b][:2], "o", color="tab:green", ms=7)
-        ax.plot(*plans["goals"][b], "*", color="tab:red", ms=11)
-        if "waypoints" in plans:
-            wp = np.asarray(plans["waypoints"][b])
-            ax.plot(wp[:, 0], wp[:, 1], "x", color="tab:orange", ms=6)
-            if "waypoint_cov" in plans:
-                for k in range(len(wp)):
-                    ax.add_patch(_cov_ellipse(wp[k, :2], plans["waypoint_cov"][b][k],
-                                              "tab:orange"))
-        if "success" in plans and not bool(plans["success"][b]):
-            ax.plot(*pos[-1], "s", color="red", ms=5)
+        draw_plan(ax, maze, plans, b)
     if title:
         fig.suptitle(title)
     fig.tight_layout()
