@@ -8,6 +8,7 @@ key states all share timings costs a single banded factor.
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import cached_property
 
 import numpy as np
 import torch
@@ -33,12 +34,14 @@ class PriorBatch:
             out[idx.to(val.device)] = val
         return out
 
-    @property
+    @cached_property
     def mean(self) -> torch.Tensor:
+        """ξ per sample, gathered once: the loss, the residual base and every reverse step
+        read it."""
         return self._gather(lambda g, i: g.mean.reshape(-1, self.horizon, self.d).expand(
             len(i), -1, -1), (self.horizon, self.d))
 
-    @property
+    @cached_property
     def mean_precision(self) -> torch.Tensor:
         return self._gather(lambda g, i: torch.full((len(i),), g.mean_precision,
                                                     dtype=torch.float64), ())
