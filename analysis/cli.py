@@ -34,6 +34,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--tasks", nargs="+", help="expected tasks (default: those in the runs)")
     p.add_argument("--methods", nargs="+", help="expected methods (default: those in the runs)")
     p.add_argument("--seeds", nargs="+", help="expected seeds (default: those in the runs)")
+    p.add_argument("--plans-dir", default=None,
+                   help="also copy every finished job's plans.npz to "
+                        "PLANS_DIR/<task>/<method>/seed<k>.npz (e.g. results/cpu/plans)")
     p.add_argument("--log-to-parent", action="store_true",
                    help="also log the outputs as artifacts (report/) of the sweep's parent run")
     return p
@@ -47,7 +50,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         runs = load_runs(args.tracking_uri, sweep=args.sweep,
                          experiment=args.experiment, scale=args.scale,
                          tasks=args.tasks, methods=args.methods, seeds=args.seeds)
-        report = build_report(runs, args.out, args.what)
+        report = build_report(runs, args.out, args.what, args.plans_dir)
         parent = log_to_parent(runs, report) if args.log_to_parent else None
     except (ValueError, FileNotFoundError) as err:
         sys.exit(f"hdiff-report: {err}")

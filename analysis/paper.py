@@ -12,6 +12,7 @@ METHOD_LABELS: dict[str, str] = {
     "diffuser_keycond": "Diffuser + KeyCond",
     "edmp": "EDMP",
     "hgpmp": "Hierarchical GPMP",
+    "gp_mean": "GP mean ξ (no network)",
 }
 
 TASK_LABELS: dict[str, str] = {

@@ -1,7 +1,9 @@
 """Write the tables and figures of a run set to a folder, and log them to the sweep's parent.
 
-Outputs (in ``out_dir``): ``table1``, ``closed_loop`` (Maze2D runs evaluated in closed
-loop), ``table2``, ``ablations`` and ``missing`` as ``.md`` and ``.tex``;
+Outputs (in ``out_dir``): ``table1``, ``diagnostics``, ``closed_loop`` (Maze2D runs
+evaluated in closed loop), ``table2``, ``ablations`` and ``missing`` as ``.md`` and ``.tex``;
+``runs.csv`` (one row per finished job, :mod:`analysis.export`), and with ``plans_dir``
+every job's ``plans.npz``;
 ``training_efficiency.png/.pdf`` with the plotted numbers in ``training_efficiency.csv``;
 per task ``velocity_consistency_<task>``, ``samples_<task>`` and
 ``denoising_<task>`` (``.png``/``.pdf``); and ``report.md``, which gathers all of them.
@@ -19,6 +21,7 @@ from pathlib import Path
 
 from analysis.ablations import ablation_table
 from analysis.curves import collect_curves, plot_training_efficiency, write_curves_csv
+from analysis.export import export_plans, write_rows
 from analysis.missing import missing_table
 from analysis.paper import method_label, order_methods, task_family, task_label
 from analysis.qualitative import (
@@ -31,6 +34,7 @@ from analysis.qualitative import (
 )
 from analysis.runs import Job, RunSet, describe_runs, seed_key
 from analysis.table_closed_loop import closed_loop_table, has_closed_loop
+from analysis.table_diagnostics import diagnostics_table
 from analysis.table_success import success_table
 from analysis.table_velocity import per_plan_velocity_mae, velocity_table
 from analysis.tables import Table
@@ -146,9 +150,11 @@ def _qualitative(runs: RunSet, cache: Path, report: Report) -> None:
         report.files += paths
 
 
-def build_report(runs: RunSet, out_dir: str | Path, what: Sequence[str] = PARTS) -> Report:
+def build_report(runs: RunSet, out_dir: str | Path, what: Sequence[str] = PARTS,
+                 plans_dir: str | Path | None = None) -> Report:
     """Write the parts ``what`` (see :data:`PARTS`) of ``runs`` to ``out_dir``; the missing
-    jobs table and ``report.md`` are always written."""
+    jobs table, ``runs.csv`` and ``report.md`` are always written, and with ``plans_dir``
+    every finished job's plans."""
     parts = check_parts(what)
     report = Report(Path(out_dir))
     report.out_dir.mkdir(parents=True, exist_ok=True)
@@ -157,6 +163,7 @@ def build_report(runs: RunSet, out_dir: str | Path, what: Sequence[str] = PARTS)
         cache = Path(tmp)
         if "table1" in parts:
             _table(report, success_table(runs))
+            _table(report, diagnostics_table(runs))
             if has_closed_loop(runs):
                 _table(report, closed_loop_table(runs))
         if "table2" in parts:
@@ -170,6 +177,11 @@ def build_report(runs: RunSet, out_dir: str | Path, what: Sequence[str] = PARTS)
             _curves(runs, report)
         if "qualitative" in parts:
             _qualitative(runs, cache, report)
+        if plans_dir is not None:
+            paths, notes = export_plans(runs, Path(plans_dir), cache)
+            report.files += paths
+            report.notes += notes
+    report.files.append(write_rows(runs, report.out_dir / "runs.csv"))
     _table(report, missing_table(runs))
     report.files.append(write_index(runs, report))
     return report
@@ -185,7 +197,7 @@ def write_index(runs: RunSet, report: Report) -> Path:
              f"{counts['missing']} missing).", ""]
     if runs.parent_run_id:
         lines += [f"Sweep parent run: `{runs.parent_run_id}`.", ""]
-    for name in ("table1", "closed_loop", "table2", "ablations"):
+    for name in ("table1", "diagnostics", "closed_loop", "table2", "ablations"):
         if name in report.tables:
             lines += [report.tables[name].to_markdown(), ""]
     if report.figures:

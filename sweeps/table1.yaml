@@ -1,4 +1,4 @@
-# Table I: success on 4 tasks x 4 methods x 3 seeds.  Launch (see sweeps/README.md):
+# Table I: success on 4 tasks x 5 methods (gp_mean: the learning-free reference) x 3 seeds.  Launch (see sweeps/README.md):
 #   hdiff-train --config-dir sweeps --config-name table1 experiment=cpu
 #   ... hydra/launcher=joblib hydra.launcher.n_jobs=2      # parallel processes
 #   ... hydra/launcher=hdiff_slurm                         # SLURM via submitit
@@ -19,5 +19,5 @@ hydra:
   sweeper:
     params:
       task: maze2d_umaze,maze2d_medium,maze2d_large,kuka_stack
-      method: diffuser,diffuser_keycond,edmp,hgpmp
+      method: diffuser,diffuser_keycond,edmp,hgpmp,gp_mean
       seed: 0,1,2

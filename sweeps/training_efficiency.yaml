@@ -19,5 +19,5 @@ hydra:
   sweeper:
     params:
       task: maze2d_umaze,kuka_stack
-      method: diffuser,hgpmp
+      method: diffuser,hgpmp,gp_mean
       seed: 0,1,2

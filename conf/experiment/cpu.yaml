@@ -10,9 +10,10 @@ diffusion_steps: null        # null: the task's (Diffuser: 64 / 256 / 256 for th
 unet: {dim: 16, dim_mults: [1, 2, 4]}
 key_encoder: {hidden: 128, out_dim: 64}
 upper:
-  steps: 2000
+  steps: 10000
+  batch_size: 128
   n_steps: 32
-  unet: {dim: 16, dim_mults: [1, 2]}
+  net: {kind: key_mlp, hidden: 256, n_blocks: 3}   # hdiff/nets/keynets.py (or kind: temporal_unet)
   cond_dim: 64
   cond_hidden: 128
 eval: {every: 500, n_tasks: 10, final_tasks: 100, closed_loop: true}

@@ -10,8 +10,9 @@ unet: {dim: 32, dim_mults: [1, 4, 8]}
 key_encoder: {hidden: 128, out_dim: 64}
 upper:
   steps: 100000
+  batch_size: 128
   n_steps: 64
-  unet: {dim: 32, dim_mults: [1, 2]}
+  net: {kind: key_transformer, width: 128, n_layers: 4, n_heads: 4}   # hdiff/nets/keynets.py (or kind: temporal_unet)
   cond_dim: 64
   cond_hidden: 128
 eval: {every: 5000, n_tasks: 10, final_tasks: 100, closed_loop: true}

@@ -10,8 +10,9 @@ unet: {dim: 8, dim_mults: [1, 2, 4]}
 key_encoder: {hidden: 32, out_dim: 16}
 upper:
   steps: 4
+  batch_size: 8
   n_steps: 4
-  unet: {dim: 8, dim_mults: [1, 2]}
+  net: {kind: key_mlp, hidden: 32, n_blocks: 1}   # hdiff/nets/keynets.py (or kind: temporal_unet)
   cond_dim: 16
   cond_hidden: 32
 eval: {every: 3, n_tasks: 2, final_tasks: 3, closed_loop: false}

@@ -3,4 +3,5 @@ kind: diffuser_keycond
 prediction: x0
 inpaint: true
 perturb: true          # (dC, dY) perturbation of the training keys (Alg. 2)
+calibrated_ky: true    # dY from the upper level's measured errors (false: conf/task values)
 ky_scale: 1.0

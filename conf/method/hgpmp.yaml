@@ -6,6 +6,8 @@ inpaint: false         # start/goal enter as tight soft observations of the prio
 perturb: true          # (dC, dY) perturbation of the training keys (Alg. 2)
 key_cond: true         # ablation: false drops the key features from the denoiser
 structured_noise: true # ablation: false corrupts with N(0, I) (conditioning only)
+calibrated_ky: true    # K_y and dY from the upper level's measured errors (false: conf/task values)
+mse_weight: 1.0        # adds lambda * MSE(x0_hat, x0) to eq. (16); 0: eq. (16) alone (ablation: mahalanobis_only)
 ky_scale: 1.0          # multiplies the task's key-state variances K_y
 gp:
   model: constant_velocity   # or constant_acceleration

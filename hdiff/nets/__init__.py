@@ -1,8 +1,10 @@
-"""Neural backbones: Diffuser's temporal UNet, condition encoders, EMA and builders."""
+"""Neural backbones: Diffuser's temporal UNet, key-set denoisers, condition encoders, EMA
+and builders."""
 
 from hdiff.nets.build import NETS, UNET_PRESETS, build_net, build_unet, count_parameters
 from hdiff.nets.ema import EMA
 from hdiff.nets.encoders import MLP, KeyEncoder
+from hdiff.nets.keynets import KeyMLP, KeyTransformer
 from hdiff.nets.unet import TemporalUnet
 
 __all__ = [
@@ -11,6 +13,8 @@ __all__ = [
     "NETS",
     "UNET_PRESETS",
     "KeyEncoder",
+    "KeyMLP",
+    "KeyTransformer",
     "TemporalUnet",
     "build_net",
     "build_unet",

@@ -20,6 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
 from hdiff.nets.encoders import MLP, KeyEncoder
+from hdiff.nets.keynets import KeyMLP, KeyTransformer
 from hdiff.nets.unet import TemporalUnet
 
 UNET_PRESETS: dict[str, dict[str, Any]] = {
@@ -33,6 +34,8 @@ NETS: dict[str, type[nn.Module]] = {
     "temporal_unet": TemporalUnet,
     "key_encoder": KeyEncoder,
     "mlp": MLP,
+    "key_mlp": KeyMLP,
+    "key_transformer": KeyTransformer,
 }
 
 

@@ -91,6 +91,8 @@ class TemporalUnet(nn.Module):
         cond_dim: size of the optional conditioning vector (0: no conditioning path).
         kernel_size: temporal kernel of the conv blocks (odd).
         n_groups: GroupNorm groups; must divide every level's channel count.
+        zero_output: start the output layer at zero, so the untrained net outputs 0 (a
+            residual head then starts at its base, e.g. hgpmp's GP mean ξ).
     """
 
     def __init__(
@@ -102,6 +104,7 @@ class TemporalUnet(nn.Module):
         kernel_size: int = 5,
         n_groups: int = 8,
         out_dim: int | None = None,
+        zero_output: bool = False,
     ) -> None:
         super().__init__()
         dim_mults = tuple(int(m) for m in dim_mults)
@@ -156,6 +159,9 @@ class TemporalUnet(nn.Module):
             ConvBlock(widths[0], widths[0], kernel_size, n_groups),
             nn.Conv1d(widths[0], transition_dim if out_dim is None else out_dim, 1),
         )
+        if zero_output:
+            nn.init.zeros_(self.final[-1].weight)
+            nn.init.zeros_(self.final[-1].bias)
 
     def check_horizon(self, horizon: int) -> None:
         """Raise ``ValueError`` unless ``horizon`` is divisible by ``2 ** n_down``."""

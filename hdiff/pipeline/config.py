@@ -27,6 +27,11 @@ def validate(cfg: DictConfig) -> None:
                          f"{method.prediction!r}.")
     if float(method.get("ky_scale", 1.0)) <= 0:
         raise ValueError(f"method.ky_scale must be > 0 (it scales K_y), got {method.ky_scale}.")
+    if float(method.get("mse_weight", 0.0)) < 0:
+        raise ValueError(f"method.mse_weight must be >= 0, got {method.mse_weight}.")
+    if float(method.get("mse_weight", 0.0)) > 0 and method.get("prediction", "x0") != "x0":
+        raise ValueError("method.mse_weight > 0 needs method.prediction=x0 (the MSE term is "
+                         "on the predicted x0); set method.mse_weight=0 for eps.")
     gp = method.get("gp")
     if gp is not None:
         if gp.qc != "auto" and not all(float(q) > 0 for q in _as_list(gp.qc)):
@@ -66,7 +71,7 @@ def upper_config(cfg: DictConfig, stats: dict[str, Any]) -> dict[str, Any]:
     up = cfg.experiment.upper
     return {
         "task": _container(cfg.task),
-        "model": {"unet": _container(up.unet), "n_steps": int(up.n_steps),
+        "model": {"net": _container(up.net), "n_steps": int(up.n_steps),
                   "cond_dim": int(up.cond_dim), "cond_hidden": int(up.cond_hidden),
                   "prediction": "eps"},
         "optim": {"lr": float(cfg.experiment.lr), "ema": _container(cfg.experiment.ema)},

@@ -35,6 +35,8 @@ def plan_tasks(planner, conditions: dict[str, np.ndarray], seed: int = 0,
     seconds = time.perf_counter() - t0
     if out["extra"] is not None:  # single-level planners' own upper-target channels
         extras["upper"] = out["extra"].cpu().numpy().squeeze(-1)
+    if out["prior_mean"] is not None:
+        extras["prior_mean"] = out["prior_mean"].cpu().numpy()
     traj = out["traj"].cpu().numpy()
     plans = planner.task.make_plans(traj, conditions, extras)
     chain = out["chain"]

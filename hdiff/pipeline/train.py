@@ -27,6 +27,7 @@ from hdiff.pipeline.config import lower_config, upper_config, validate
 from hdiff.pipeline.data import load_dataset
 from hdiff.pipeline.evaluate_run import evaluate_and_log, resolve_model
 from hdiff.pipeline.sweep import exclusive, sweep_parent
+from hdiff.pipeline.upper_report import report_upper
 from hdiff.planners import checkpoints
 from hdiff.planners.registry import planner_class
 from hdiff.planners.stats import dataset_stats
@@ -57,7 +58,7 @@ def identity(config: dict[str, Any], role: str, exp: dict[str, Any],
     """
     keep = {k: v for k, v in config.items() if k != "stats"}
     steps = exp["upper"]["steps"] if role == "upper" else exp["steps"]
-    what = {"role": role, "config": keep, "steps": steps, "batch_size": exp["batch_size"]}
+    what = {"role": role, "config": keep, "steps": steps, "batch_size": batch_size(exp, role)}
     if upper_run is not None:
         what["upper_run"] = upper_run
     blob = json.dumps(what, sort_keys=True, default=str)
@@ -72,8 +73,15 @@ def find_run(uri: str, experiment_id: str, config_hash: str):
     return runs[0] if runs else None
 
 
-def _loader(dataset, exp: dict[str, Any]) -> torch.utils.data.DataLoader:
-    batch = int(exp["batch_size"])
+def batch_size(exp: dict[str, Any], role: str) -> int:
+    """``experiment.batch_size``; the upper level's own ``experiment.upper.batch_size``."""
+    if role == "upper":
+        return int(exp["upper"].get("batch_size", exp["batch_size"]))
+    return int(exp["batch_size"])
+
+
+def _loader(dataset, exp: dict[str, Any], role: str) -> torch.utils.data.DataLoader:
+    batch = batch_size(exp, role)
     return torch.utils.data.DataLoader(
         dataset, batch_size=batch, shuffle=True, drop_last=len(dataset) > batch,
         num_workers=int(exp.get("num_workers", 0)), persistent_workers=False)
@@ -129,6 +137,8 @@ def _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir) -> dict[st
         run_name=f"{cfg.task.name}/{method}/s{cfg.seed}/{exp['name']}",
         tags={k: str(v) for k, v in tags.items()})
     run_id = logger.run_id
+    if not module.trainable:
+        return _export_untrained(module, cfg, logger, upper_ref, runs_dir / run_id)
     if ckpt is None:
         params = flatten_config({"config": {k: v for k, v in module.config.items()
                                             if k != "stats"}, "experiment": exp})
@@ -152,11 +162,26 @@ def _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir) -> dict[st
     with warnings.catch_warnings():  # the frozen EMA copy is in eval mode by design
         warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode")
         if ckpt is None:
-            trainer.fit(module, train_dataloaders=_loader(dataset, exp))
+            trainer.fit(module, train_dataloaders=_loader(dataset, exp, role))
         else:
-            trainer.fit(module, train_dataloaders=_loader(dataset, exp), ckpt_path=ckpt)
+            trainer.fit(module, train_dataloaders=_loader(dataset, exp, role), ckpt_path=ckpt)
+    if role == "upper":
+        report_upper(module, cfg, logger.experiment, run_id)
     model = checkpoints.export(module, run_dir / "planner.pt", upper_ref)
     log_file(logger.experiment, run_id, model, "model")
+    return {"run_id": run_id, "model": str(model), "reused": False}
+
+
+def _export_untrained(module, cfg, logger, upper_ref, run_dir: Path) -> dict[str, str]:
+    """A learning-free method (gp_mean): nothing to fit; its run holds params and model."""
+    run_id = logger.run_id
+    params = flatten_config({"config": {k: v for k, v in module.config.items() if k != "stats"},
+                             "experiment": OmegaConf.to_container(cfg.experiment, resolve=True)})
+    log_params(logger.experiment, run_id, params)
+    model = checkpoints.export(module, run_dir / "planner.pt", upper_ref)
+    log_file(logger.experiment, run_id, model, "model")
+    retry_locked(lambda: logger.experiment.set_terminated(run_id))
+    print(f"[hdiff] {module.name} learns nothing: exported its model to {model}")
     return {"run_id": run_id, "model": str(model), "reused": False}
 
 

@@ -1,7 +1,8 @@
-"""Planners as LightningModules: Diffuser, Diffuser + KeyCond, EDMP, hierarchical GPMP
-(lower levels, registered by ``method.kind``) and the shared upper level."""
+"""Planners as LightningModules: Diffuser, Diffuser + KeyCond, EDMP, hierarchical GPMP,
+the learning-free GP mean (lower levels, registered by ``method.kind``) and the shared
+upper level."""
 
-from hdiff.planners import diffuser, edmp, hgpmp, keycond  # noqa: F401  (registration)
+from hdiff.planners import diffuser, edmp, gp_mean, hgpmp, keycond  # noqa: F401  (registration)
 from hdiff.planners.base import LowerPlanner
 from hdiff.planners.registry import PLANNERS, planner_class, register_planner
 from hdiff.planners.upper import UpperPlanner

@@ -5,6 +5,12 @@ A method is a subclass that answers three questions, each a hook:
 * :meth:`LowerPlanner.make_prior` — which corruption N(ξ, K)? (``None``: N(0, I))
 * :meth:`LowerPlanner.uses_key_features` — does the denoiser see key-state features?
 * :meth:`LowerPlanner.make_guide` — is the reverse mean guided by a cost (EDMP)?
+* :meth:`LowerPlanner.reverse` — how is the plan drawn from the prior?  (default Alg. 3;
+  ``gp_mean``, a method with ``trainable = False``, returns ξ itself)
+
+Methods with an upper level use its calibrated K_y (``method.calibrated_ky``, see
+:mod:`hdiff.pipeline.upper_report`) and draw the training perturbation dY of Alg. 2
+from the same measured errors.
 
 Everything else — backbone, normaliser, schedule, optimiser (Adam), EMA, loss (eq. 16),
 Diffuser-style inpainting and the sampler (Alg. 3) — is shared, so methods differ only in
@@ -65,22 +71,32 @@ class LowerPlanner(DiffusionModule):
                                              prediction=method.get("prediction", "x0"))
         self.inpaint_enabled = bool(method.get("inpaint", True))
         self.clip = model.get("clip_denoised", 1.0)
-        d = len(low)
+        self.denoiser = self._build_denoiser(len(low)) if self.trainable else None
+        if self.trainable:
+            self._init_ema()
+        self.upper = None  # attached by hdiff.planners.checkpoints.attach_upper
+        self._perturb_gen = torch.Generator().manual_seed(int(config.get("seed", 0)))
+
+    def _build_denoiser(self, d: int) -> Denoiser:
+        model, stats = self.config["model"], self.config["stats"]
         encoder = None
         if self.uses_key_features():
             enc = dict(model.get("key_encoder", {}))
             encoder = KeyEncoder(n_keys=stats["n_keys"], key_dim=len(self.task.key_dims),
                                  horizon=self.task.horizon, with_mask=True, **enc)
         unet = build_unet(model["unet"], transition_dim=d, out_dim=self.output_channels(d),
-                          cond_dim=encoder.out_dim if encoder is not None else 0)
+                          cond_dim=encoder.out_dim if encoder is not None else 0,
+                          zero_output=self.residual_output())
         unet.check_horizon(self.task.horizon)
-        self.denoiser = Denoiser(unet, encoder)
-        self._init_ema()
-        self.upper = None  # attached by hdiff.planners.checkpoints.attach_upper
-        self._perturb_gen = torch.Generator().manual_seed(int(config.get("seed", 0)))
+        return Denoiser(unet, encoder)
 
     # ---- hooks -------------------------------------------------------------------------
     def uses_key_features(self) -> bool:
+        return False
+
+    def residual_output(self) -> bool:
+        """Whether the denoiser's output is added to :meth:`residual_base`; its output
+        layer then starts at zero, so the untrained planner plans the base (ξ)."""
         return False
 
     def output_channels(self, d: int) -> int:
@@ -131,10 +147,30 @@ class LowerPlanner(DiffusionModule):
 
         return inpaint
 
+    def calibration(self) -> dict[str, Any] | None:
+        """The attached upper level's measured key errors, when ``method.calibrated_ky``
+        (else None: the task config's fixed K_y and perturbation)."""
+        if not self.needs_upper or not self.config["method"].get("calibrated_ky", True):
+            return None
+        if self.upper is None:
+            raise ValueError(f"{self.name} uses its upper level's calibrated K_y but none is "
+                             "attached; train with hdiff-train or pass upper_run=<run id>.")
+        return self.upper.calibration
+
+    def key_variances(self, var) -> torch.Tensor:
+        """K_y's diagonal per key: the calibrated one (broadcast) or ``var`` as given."""
+        cal = self.calibration()
+        var = torch.as_tensor(var, dtype=torch.float64)
+        if cal is None:
+            return var
+        return torch.as_tensor(cal["key_var"], dtype=torch.float64).expand_as(var).clone()
+
     # ---- training ----------------------------------------------------------------------
     def training_step(self, batch: dict[str, torch.Tensor], _idx: int) -> torch.Tensor:
+        if self.needs_upper:
+            batch = {**batch, "key_var": self.key_variances(batch["key_var"])}
         if self.needs_upper and self.config["method"].get("perturb", True):
-            batch = self.task.perturb_keys(batch, self._perturb_gen)
+            batch = self.task.perturb_keys(batch, self._perturb_gen, self.calibration())
         traj, mask, values = self._with_extra(batch["traj"], batch["upper_target"],
                                               batch["inpaint_mask"], batch["inpaint_values"])
         x0 = self.normalizer(traj)
@@ -154,8 +190,13 @@ class LowerPlanner(DiffusionModule):
             out = out + base.to(out)
         if inpaint is not None and self.diffusion.prediction == "x0":
             out = inpaint(out)
-        return self._log_loss("train/loss", self.diffusion.loss(out, x0, i, prior, noise=noise)
-                              .mean())
+        loss = self.diffusion.loss(out, x0, i, prior, noise=noise).mean()
+        weight = float(self.config["method"].get("mse_weight", 0.0))
+        if weight:   # optional data-space term (method.mse_weight; x0-prediction only)
+            mse = (out - x0).pow(2).mean()
+            self.log("train/mse", mse)
+            loss = loss + weight * mse
+        return self._log_loss("train/loss", loss)
 
     # ---- planning (Alg. 3) -------------------------------------------------------------
     @torch.no_grad()
@@ -163,7 +204,8 @@ class LowerPlanner(DiffusionModule):
              generator: torch.Generator | None = None, return_chain: bool = False
              ) -> dict[str, torch.Tensor | None]:
         """Alg. 3 for evaluation conditions (and upper-level keys), in world units:
-        ``traj`` (B, H, d), ``extra`` (B, H, e) or None, ``chain`` (N+1, B, H, d) or None."""
+        ``traj`` (B, H, d), ``extra`` (B, H, e) or None, ``chain`` (N+1, B, H, d) or None,
+        ``prior_mean`` (B, H, d): the GP posterior mean ξ (methods with a prior) or None."""
         dev = self.device
         mask = torch.as_tensor(conditions["inpaint_mask"], device=dev)
         values = torch.as_tensor(conditions["inpaint_values"], dtype=torch.float32, device=dev)
@@ -175,10 +217,24 @@ class LowerPlanner(DiffusionModule):
         if keys is not None:
             nkeys = self.normalize_keys(keys["key_times"],
                                         torch.as_tensor(keys["key_values"], dtype=torch.float32,
-                                                        device=dev), keys["key_var"])
+                                                        device=dev),
+                                        self.key_variances(keys["key_var"]))
         prior = self.make_prior(nkeys) if nkeys is not None else None
+        x, chain = self.reverse(prior, nkeys, conditions, mask, values, generator,
+                                return_chain)
+        world = self.normalizer.inverse(x)
+        xi = None if prior is None else self.normalizer.inverse(
+            prior.mean.to(dtype=torch.float32, device=dev).expand(n, h, -1))
+        return {"traj": world[..., :d], "extra": world[..., d:] if self.extra else None,
+                "chain": None if chain is None else self.normalizer.inverse(chain)[..., :d],
+                "prior_mean": None if xi is None else xi[..., :d]}
+
+    def reverse(self, prior, keys, conditions, mask, values, generator, return_chain
+                ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Alg. 3's reverse chain in normalised coordinates: τ^0 and the chain (or None)."""
+        dev = self.device
         net = self.ema.module
-        feats = nkeys if self.uses_key_features() else None
+        feats = keys if self.uses_key_features() else None
         base = self.residual_base(prior)
         base = None if base is None else base.to(dtype=torch.float32, device=dev)
 
@@ -187,11 +243,8 @@ class LowerPlanner(DiffusionModule):
             return out if base is None else out + base
 
         out = self.diffusion.p_sample_loop(
-            denoise, prior, n=n, shape=(h, mask.shape[-1]), generator=generator,
+            denoise, prior, n=mask.shape[0], shape=tuple(mask.shape[1:]), generator=generator,
             clip=self.clip, inpaint=self.inpainter(mask, values),
             guide=self.make_guide(conditions), return_chain=return_chain, device=dev)
-        x, chain = out if return_chain else (out, None)
-        world = self.normalizer.inverse(x)
-        return {"traj": world[..., :d], "extra": world[..., d:] if self.extra else None,
-                "chain": None if chain is None else self.normalizer.inverse(chain)[..., :d]}
+        return out if return_chain else (out, None)
 

@@ -3,7 +3,12 @@
 (ξ, K) = GP posterior of a constant-velocity prior given the key states (Y, C, K_y)
 (eqs. 8–9), built in the normaliser's coordinates (K → D K D); training uses the
 Mahalanobis loss (eq. 16) with perturbed keys (Alg. 2), sampling starts at N(ξ, K) and
-steps with N(μ_θ, β̃ K) (Alg. 3).  Ablation switches in ``conf/method/hgpmp.yaml``:
+steps with N(μ_θ, β̃ K) (Alg. 3).  K_y is the upper level's measured error
+(``calibrated_ky``).  ``mse_weight`` (default 1) adds λ‖τ̂0 − τ0‖² in normalised data
+space to eq. (16): the Mahalanobis norm charges a constant offset about 1e-4 of what it
+charges white noise, so low-frequency errors, the ones that decide collisions, are nearly
+free, and under eq. (16) alone the network does not move off ξ (README, results).
+Ablation switches in ``conf/method/hgpmp.yaml``:
 ``structured_noise: false`` corrupts with N(0, I) instead (conditioning only);
 ``key_cond: false`` drops the key features from the denoiser.
 """
@@ -58,11 +63,16 @@ class HierarchicalGPMP(LowerPlanner):
         orders = {"constant_velocity": 2, "constant_acceleration": 3}[m["gp"]["model"]]
         return orders * self.task.dof
 
+    def residual_output(self) -> bool:
+        m = self.config["method"]
+        return (m.get("prediction") == "x0" and bool(m.get("residual", True))
+                and bool(m.get("structured_noise", True)))
+
     def residual_base(self, prior):
         """``residual: true`` (x0-prediction): the denoiser predicts τ0 − ξ, so an untrained
-        or uncertain network falls back on the GP posterior mean through the key states."""
-        m = self.config["method"]
-        if prior is None or m.get("prediction") != "x0" or not m.get("residual", True):
+        or uncertain network falls back on the GP posterior mean through the key states
+        (its output layer starts at zero: the untrained planner plans ξ)."""
+        if prior is None or not self.residual_output():
             return None
         return prior.mean
 

@@ -3,7 +3,7 @@ denoiser with its EMA copy (Diffuser's schedule), Adam, and a guarded loss log."
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import lightning as L
 import torch
@@ -15,6 +15,9 @@ from hdiff.tasks import Task, get_task
 
 class DiffusionModule(L.LightningModule):
     """Subclasses build ``self.denoiser`` and then call :meth:`_init_ema`."""
+
+    #: whether there is a network to fit (a learning-free method sets False)
+    trainable: ClassVar[bool] = True
 
     def __init__(self, config: dict[str, Any]):
         super().__init__()

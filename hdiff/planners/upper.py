@@ -1,9 +1,12 @@
 """The upper level (Alg. 1): an isotropic DDPM over the task's key-state target.
 
 Maze2D: the waypoints Y at fixed times C, shape (n_wp, 4); KUKA: the contact-flag
-trajectory (H,), from which C comes.  The denoiser is a small temporal UNet over the
-target's leading axis, conditioned through an MLP on the task vector ``upper_cond``
-(start and goal; initial joints and blocks).  Always N(0, I) noise (paper Sec. V-B).
+trajectory (H,), from which C comes.  The denoiser (``model.net``: ``key_mlp`` or
+``key_transformer`` from :mod:`hdiff.nets.keynets`, or Diffuser's ``temporal_unet``)
+runs over the target's leading axis and sees the task vector ``upper_cond`` (start and
+goal; initial joints and blocks) through an MLP encoder.  Always N(0, I) noise (paper
+Sec. V-B).  After training, :mod:`hdiff.pipeline.upper_report` measures its errors on
+held-out windows and stores them as ``config["calibration"]`` (the lower level's K_y).
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import torch
 from torch import nn
 
 from hdiff.diffusion import StructuredDiffusion
-from hdiff.nets import MLP, build_unet
+from hdiff.nets import MLP, build_net, build_unet
 from hdiff.planners.module import DiffusionModule
 from hdiff.planners.normalizer import MinMaxNormalizer
 
@@ -25,13 +28,24 @@ def as_sequence(target: torch.Tensor) -> torch.Tensor:
     return target.unsqueeze(-1) if target.ndim == 2 else target
 
 
+def build_upper_net(node: dict[str, Any], length: int, channels: int, cond_dim: int
+                    ) -> nn.Module:
+    """The upper level's denoiser from its config node (``kind`` default temporal_unet)."""
+    node = dict(node)
+    if node.get("kind", "temporal_unet") == "temporal_unet":
+        unet = build_unet(node, transition_dim=channels, cond_dim=cond_dim)
+        unet.check_horizon(length)
+        return unet
+    return build_net(node, length=length, channels=channels, cond_dim=cond_dim)
+
+
 class UpperDenoiser(nn.Module):
     def __init__(self, unet: nn.Module, cond: MLP):
         super().__init__()
-        self.unet, self.cond = unet, cond
+        self.net, self.cond = unet, cond
 
     def forward(self, x, i, cond):
-        return self.unet(x, i, self.cond(cond))
+        return self.net(x, i, self.cond(cond))
 
 
 class UpperPlanner(DiffusionModule):
@@ -46,12 +60,16 @@ class UpperPlanner(DiffusionModule):
         self.target_shape = tuple(stats["upper_shape"])
         channels = self.target_shape[-1] if len(self.target_shape) == 2 else 1
         cond = MLP(len(stats["cond_min"]), model["cond_dim"], hidden=model["cond_hidden"])
-        unet = build_unet(model["unet"], transition_dim=channels, cond_dim=model["cond_dim"])
-        unet.check_horizon(self.target_shape[0])
-        self.denoiser = UpperDenoiser(unet, cond)
+        net = build_upper_net(model["net"], self.target_shape[0], channels, model["cond_dim"])
+        self.denoiser = UpperDenoiser(net, cond)
         self.diffusion = StructuredDiffusion(model["n_steps"], model.get("schedule", "cosine"),
                                              prediction=model.get("prediction", "eps"))
         self._init_ema()
+
+    @property
+    def calibration(self) -> dict[str, Any] | None:
+        """The measured key-state errors (set after training), or None."""
+        return self.config.get("calibration")
 
     def training_step(self, batch: dict[str, torch.Tensor], _idx: int) -> torch.Tensor:
         x0 = self.target_norm(as_sequence(batch["upper_target"]))

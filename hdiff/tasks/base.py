@@ -80,9 +80,20 @@ class Task(ABC):
         """Average roughness of the training data: the reference line of the AR curves."""
 
     @abstractmethod
-    def perturb_keys(self, batch: dict[str, torch.Tensor], generator: torch.Generator
-                     ) -> dict[str, torch.Tensor]:
-        """Apply the configured (dC, dY) perturbation of Alg. 2 to a collated batch."""
+    def perturb_keys(self, batch: dict[str, torch.Tensor], generator: torch.Generator,
+                     calibration: dict[str, Any] | None = None) -> dict[str, torch.Tensor]:
+        """Apply the (dC, dY) perturbation of Alg. 2 to a collated batch: the configured
+        one, or dY drawn from the upper level's measured errors (``calibration``)."""
+
+    def upper_report(self, samples: np.ndarray, items: dict[str, np.ndarray]
+                     ) -> tuple[dict[str, float], dict[str, Any] | None]:
+        """Metrics of upper-level samples (B, S, *target shape) of held-out windows
+        ``items`` (stacked window items), and the calibration of the lower level's K_y:
+        ``{"key_var": (n, m) diagonal of K_y per key, ...}``, or None to keep the task
+        config's (see :mod:`hdiff.pipeline.upper_report`).  Default: the target's rms
+        error, no calibration."""
+        err = samples - np.asarray(items["upper_target"])[:, None]
+        return {"target_rmse": float(np.sqrt(np.mean(err ** 2)))}, None
 
     # ---- evaluation ------------------------------------------------------------------
     @abstractmethod

@@ -85,6 +85,32 @@ def test_report_folder(t1, tmp_path):
     assert len(rows) == 2 * 2 * 2 * len(STEPS)  # tasks × methods × metrics × steps
 
 
+def test_report_rows_plans_and_diagnostics(t1, tmp_path):
+    """runs.csv has one row per finished job with its metrics and run ids; the plans of
+    every finished job with artifacts are copied where the export promises; the
+    diagnostics table averages the seeds."""
+    from analysis.export import write_rows
+
+    report = build_report(t1, tmp_path / "out", ["table1"], plans_dir=tmp_path / "plans")
+    with (tmp_path / "out" / "runs.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 9                                   # the finished jobs of t1
+    umaze = [r for r in rows if r["task"] == "maze2d_umaze" and r["method"] == "hgpmp"]
+    assert [float(r["success_rate"]) for r in umaze] == [0.80, 0.84, 0.88]
+    assert [r["seed"] for r in umaze] == ["0", "1", "2"]
+    assert all(r["train_run_id"] and r["eval_run_id"] for r in rows)
+    assert umaze[0]["waypoint_collision_rate"] == ""       # not logged by this job
+    copied = tmp_path / "plans" / "maze2d_umaze" / "hgpmp" / "seed0.npz"
+    assert copied.is_file() and copied in report.files
+    with np.load(copied) as data:
+        assert data["positions"].shape == (3, 16, 2)
+    diag = report.tables["diagnostics"]
+    row = diag.rows[diag.column("Method").index("Hierarchical GPMP")]
+    assert row[diag.columns.index("Success")] == "0.84"
+    assert write_rows(t1, tmp_path / "again.csv").read_text() == (
+        tmp_path / "out" / "runs.csv").read_text()
+
+
 def test_report_rejects_unknown_part(t1, tmp_path):
     with pytest.raises(ValueError, match="choose from"):
         build_report(t1, tmp_path, ["table9"])

@@ -19,7 +19,7 @@ from hdiff.planners.stats import sample_items
 from hdiff.tracking import rrd_entities
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
-METHODS = ["diffuser", "diffuser_keycond", "edmp", "hgpmp"]
+METHODS = ["diffuser", "diffuser_keycond", "edmp", "hgpmp", "gp_mean"]
 
 
 @pytest.fixture(scope="module")
@@ -38,11 +38,11 @@ def make_cfg(workdir: Path, *overrides: str, task: str = "maze2d_umaze"):
 
 @pytest.fixture(scope="module")
 def trained(workdir):
-    """All four methods trained once on the same smoke dataset and store."""
+    """All five methods trained once on the same smoke dataset and store."""
     return {m: run_training(make_cfg(workdir, f"method={m}")) for m in METHODS}
 
 
-def test_registry_holds_the_four_methods():
+def test_registry_holds_the_five_methods():
     assert set(METHODS) <= set(PLANNERS)
     with pytest.raises(ValueError, match="unknown method"):
         planner_class("nope")
@@ -57,9 +57,12 @@ def test_method_trains_plans_and_is_tracked(workdir, trained, method):
     assert train_run.data.tags["hdiff.method"] == method
     assert train_run.data.tags["hdiff.eval_run"] == out["eval_run_id"]
     steps = [m.step for m in mlc.get_metric_history(out["train_run_id"], "train/loss")]
-    assert steps and max(steps) <= 6 and len(steps) == len(set(steps))
     curve = mlc.get_metric_history(out["train_run_id"], "eval/success_rate")
-    assert {m.step for m in curve} >= {3, 6}
+    if method == "gp_mean":       # learning-free: nothing trained, nothing logged per step
+        assert not steps and not curve
+    else:
+        assert steps and max(steps) <= 6 and len(steps) == len(set(steps))
+        assert {m.step for m in curve} >= {3, 6}
     ev = mlc.get_run(out["eval_run_id"])
     assert ev.data.tags["mlflow.parentRunId"] == out["train_run_id"]
     for key in ("eval/success_rate", "eval/roughness", "eval/dataset_roughness",
@@ -74,12 +77,37 @@ def test_method_trains_plans_and_is_tracked(workdir, trained, method):
     entities = rrd_entities(Path(out["out_dir"]) / "rollouts.rrd")
     assert any(e.startswith("/denoising") for e in entities)
     assert any(e.startswith("/plans") for e in entities)
-    if method in ("diffuser_keycond", "hgpmp"):
+    if method in ("diffuser_keycond", "hgpmp", "gp_mean"):
         assert out["upper_run_id"] is not None
+        for key in ("eval/waypoint_collision_rate", "eval/success_rate_wp_free",
+                    "eval/start_error"):
+            assert key in ev.data.metrics, key
+    if method in ("hgpmp", "gp_mean"):
+        assert plans["prior_positions"].shape == (3, 128, 2)
+        assert "eval/plan_prior_rms" in ev.data.metrics
 
 
-def test_upper_level_is_shared_between_keycond_and_hgpmp(trained):
-    assert trained["diffuser_keycond"]["upper_run_id"] == trained["hgpmp"]["upper_run_id"]
+def test_upper_run_logs_its_held_out_errors_and_calibration(workdir, trained):
+    import json
+
+    mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
+    upper = trained["hgpmp"]["upper_run_id"]
+    metrics = mlc.get_run(upper).data.metrics
+    for key in ("upper/waypoint_collision_rate", "upper/pos_error", "upper/line_error",
+                "upper/pos_error_0", "upper/line_error_7", "upper/data_waypoint_collision_rate"):
+        assert key in metrics, key
+    local = mlc.download_artifacts(upper, "calibration.json", str(workdir))
+    cal = json.loads(Path(local).read_text())
+    from hdiff.planners import checkpoints
+
+    model = checkpoints.load(Path(workdir / "runs" / upper / "planner.pt"))
+    assert model.calibration["key_var"] == cal["key_var"]
+    assert np.asarray(cal["key_var"]).shape == (10, 4)
+
+
+def test_upper_level_is_shared_between_keycond_hgpmp_and_gp_mean(trained):
+    assert (trained["diffuser_keycond"]["upper_run_id"] == trained["hgpmp"]["upper_run_id"]
+            == trained["gp_mean"]["upper_run_id"])
 
 
 @pytest.fixture(scope="module")
@@ -173,7 +201,8 @@ def test_hgpmp_without_structure_is_the_isotropic_ddpm(workdir, trained):
 
     cfg_h = make_cfg(workdir, "method=hgpmp", "method.prediction=x0",
                      "method.structured_noise=false", "method.key_cond=false",
-                     "method.perturb=false")
+                     "method.perturb=false", "method.calibrated_ky=false",
+                     "method.mse_weight=0")
     cfg_d = make_cfg(workdir, "method=diffuser", "method.inpaint=false")
     task = get_task(cfg_h.task)
     data = task.dataset(Path(cfg_h.data_dir))

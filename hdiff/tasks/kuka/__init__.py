@@ -194,8 +194,9 @@ class KukaTask(Task):
         """AR of the training demos (the paper's dashed reference line)."""
         return float(self.dataset(data_dir, "train").stats["roughness"])
 
-    def perturb_keys(self, batch: dict[str, torch.Tensor], generator: torch.Generator
-                     ) -> dict[str, torch.Tensor]:
+    def perturb_keys(self, batch: dict[str, torch.Tensor], generator: torch.Generator,
+                     calibration: dict[str, Any] | None = None) -> dict[str, torch.Tensor]:
+        """The configured timing and value perturbation (KUKA has no calibration yet)."""
         p = self.cfg.perturb
         times, values = perturb_timing_and_values(
             batch["key_times"], batch["key_values"], generator, self.horizon, self.n_bins,

@@ -24,7 +24,7 @@ from hdiff.tasks.maze2d import storage
 from hdiff.tasks.maze2d.cost import collision_cost
 from hdiff.tasks.maze2d.datagen import Episode, GeneratorConfig, simulate, split_episodes
 from hdiff.tasks.maze2d.layouts import Maze
-from hdiff.tasks.maze2d.metrics import run_closed_loop, score, success
+from hdiff.tasks.maze2d.metrics import run_closed_loop, score, success, waypoint_report
 from hdiff.tasks.maze2d.physics import DT
 from hdiff.tasks.maze2d.plotting import draw_maze, log_rerun, plot_plans
 from hdiff.tasks.maze2d.windows import (
@@ -229,13 +229,15 @@ class Maze2DTask(Task):
         stats = {**self.statistics(data_dir), "dataset_id": self._dataset_id(Path(data_dir))}
         return WindowDataset(segs, self.spec, stats)
 
-    def perturb_keys(self, batch: dict[str, torch.Tensor], generator: torch.Generator
-                     ) -> dict[str, torch.Tensor]:
+    def perturb_keys(self, batch: dict[str, torch.Tensor], generator: torch.Generator,
+                     calibration: dict[str, Any] | None = None) -> dict[str, torch.Tensor]:
         """(C + dC, Y + dY) on the waypoints (Alg. 2); start and goal stay untouched.
 
         dC ~ U{-j..j} per waypoint, then clipped to [1, H-2] and made strictly increasing
-        (t_k >= t_{k-1} + 1 forwards, t_k <= H-2-(n_wp-k) backwards); dY ~ N(0, s_pos^2)
-        on positions and N(0, s_vel^2) on velocities.
+        (t_k >= t_{k-1} + 1 forwards, t_k <= H-2-(n_wp-k) backwards); dY ~ N(0, σ²) per
+        waypoint and dimension, σ the upper level's measured rms error
+        (``calibration["perturb_std"]``, (n_wp, 4)) or, without one, the config's
+        ``perturb.pos_std`` / ``perturb.vel_std``.
         """
         p = self.cfg.perturb
         times, values = batch["key_times"], batch["key_values"]
@@ -250,13 +252,36 @@ class Maze2DTask(Task):
         t = torch.minimum(t, self.horizon - 2 - (m - k))
         noise = torch.randn((b, m, 4), generator=generator, device=values.device,
                             dtype=values.dtype)
-        scale = torch.tensor([p.pos_std] * 2 + [p.vel_std] * 2, dtype=values.dtype,
-                             device=values.device)
+        if calibration is not None:
+            scale = torch.as_tensor(calibration["perturb_std"], dtype=values.dtype,
+                                    device=values.device)
+        else:
+            scale = torch.tensor([p.pos_std] * 2 + [p.vel_std] * 2, dtype=values.dtype,
+                                 device=values.device)
         out = dict(batch)
         out["key_times"] = torch.cat([times[:, :1], t, times[:, -1:]], dim=1)
         out["key_values"] = values.clone()
         out["key_values"][:, 1:-1] += noise * scale
         return out
+
+    def upper_report(self, samples: np.ndarray, items: dict[str, np.ndarray]
+                     ) -> tuple[dict[str, float], dict[str, Any]]:
+        """:func:`metrics.waypoint_report` on held-out windows; the calibration replaces
+        the waypoint rows of K_y by the samples' mean squared error against the true
+        waypoints, per waypoint index and dimension (start and goal keep the config's)."""
+        ev = self.cfg.eval
+        metrics, mse = waypoint_report(self.maze, samples, items["upper_target"],
+                                       items["upper_cond"], self.spec.times,
+                                       float(ev.collision_tolerance))
+        key_var = self.spec.key_var().astype(np.float64)
+        key_var[1:-1] = mse
+        calibration = {"source": "mean squared error of upper-level samples against the "
+                                 "true waypoints of held-out windows",
+                       "n_windows": int(samples.shape[0]),
+                       "samples_per_window": int(samples.shape[1]),
+                       "key_var": key_var.tolist(),
+                       "perturb_std": np.sqrt(mse).tolist()}
+        return metrics, calibration
 
     # ---- evaluation ------------------------------------------------------------------
     def eval_conditions(self, n: int | None = None, seed: int | None = None
@@ -311,8 +336,9 @@ class Maze2DTask(Task):
 
     def make_plans(self, traj: np.ndarray, conditions: dict[str, np.ndarray],
                    extras: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """``plans.npz`` dict; ``extras`` may carry ``upper`` (B, n_wp, 4) and
-        ``waypoint_cov`` (B, n_wp, 2[, 2]) for the pictures."""
+        """``plans.npz`` dict; ``extras`` may carry ``upper`` (B, n_wp, 4),
+        ``waypoint_cov`` (B, n_wp, 2[, 2]) for the pictures and ``prior_mean`` (B, H, 4),
+        the GP posterior mean ξ the plan was drawn around (kept as ``prior_positions``)."""
         traj = np.asarray(traj, dtype=np.float32)
         b = len(traj)
         plans = {
@@ -326,6 +352,8 @@ class Maze2DTask(Task):
             plans["waypoint_times"] = self.spec.times[1:-1].copy()
         if extras.get("waypoint_cov") is not None:
             plans["waypoint_cov"] = np.asarray(extras["waypoint_cov"], np.float32)
+        if extras.get("prior_mean") is not None:
+            plans["prior_positions"] = np.asarray(extras["prior_mean"], np.float32)[..., :2]
         ev = self.cfg.eval
         plans["success"] = success(plans, float(ev.goal_tolerance), float(ev.collision_tolerance))
         return plans

@@ -7,9 +7,14 @@
 * roughness (AR): mean ||p_{t+1} - p_t|| (world units per step).
 * velocity_mae: mean over plans, steps and both axes of |v_t - (p_{t+1} - p_t) / dt|,
   in world units per second (dt = 0.01; v_t is the plan's velocity channel).
+* start_error: mean |p_0 - start| (world units), for every method.
 * waypoint_collision_rate (hierarchical plans, which carry ``waypoints``): the fraction of
   plans with an upper-level waypoint where the ball penetrates a wall, a plan the lower
-  level can only follow into the wall or leave.
+  level can only follow into the wall or leave; ``success_rate_wp_in_wall`` and
+  ``success_rate_wp_free`` split the success rate by it (NaN when a group is empty).
+* plan_prior_rms (plans drawn around a GP mean, which carry ``prior_positions``): the rms
+  distance sqrt(mean_t |p_t - ξ_t|²) between plan and prior, averaged over plans: how far
+  the network moved from ξ.
 * closed loop: the plan is tracked in the MuJoCo PointMaze with Diffuser's controller
   a_t = (p*_{t+1} - p_t) + (v*_{t+1} - v_t) (beyond the plan: its last position at rest)
   for D4RL's episode length (300 / 600 / 800); the return R counts the steps ending within
@@ -101,10 +106,17 @@ def score(plans: dict[str, np.ndarray], goal_tolerance: float = GOAL_TOLERANCE,
         "roughness": float(np.linalg.norm(np.diff(pos, axis=1), axis=-1).mean()),
         "velocity_mae": float(velocity_mae_per_plan(pos, vel).mean()),
     }
+    out["start_error"] = float(np.linalg.norm(pos[:, 0] - plans["starts"][:, :2], axis=-1)
+                               .mean())
     if "waypoints" in plans:
         wp = np.asarray(plans["waypoints"], dtype=np.float64)[..., :2]
-        out["waypoint_collision_rate"] = float(np.mean(
-            [penetration(maze, w).max() > collision_tolerance for w in wp]))
+        in_wall = np.array([penetration(maze, w).max() > collision_tolerance for w in wp])
+        out["waypoint_collision_rate"] = float(in_wall.mean())
+        out["success_rate_wp_in_wall"] = float(ok[in_wall].mean()) if in_wall.any() else np.nan
+        out["success_rate_wp_free"] = float(ok[~in_wall].mean()) if (~in_wall).any() else np.nan
+    if "prior_positions" in plans:
+        prior = np.asarray(plans["prior_positions"], dtype=np.float64)
+        out["plan_prior_rms"] = float(np.sqrt(((pos - prior) ** 2).sum(-1).mean(-1)).mean())
     if dataset_roughness is not None:
         out["dataset_roughness"] = float(dataset_roughness)
     if closed_loop:
@@ -113,3 +125,39 @@ def score(plans: dict[str, np.ndarray], goal_tolerance: float = GOAL_TOLERANCE,
         out["closed_loop_return"] = float(cl["return"].mean())
         out["normalized_score"] = float(cl["normalized_score"].mean())
     return out
+
+
+def waypoint_report(maze: Maze, samples: np.ndarray, true: np.ndarray, cond: np.ndarray,
+                    times: np.ndarray, collision_tolerance: float = COLLISION_TOLERANCE
+                    ) -> tuple[dict[str, float], np.ndarray]:
+    """Upper-level waypoint samples (B, S, n_wp, 4) of held-out windows against their true
+    waypoints (B, n_wp, 4); ``cond`` (B, 6) = (start state, goal position), ``times`` the
+    key times [0, t_1..t_n, H-1].  Returns the metrics and the (n_wp, 4) mean squared
+    error per index and dimension (the calibration of K_y):
+
+    * ``pos_error_<k>`` / ``pos_error``: mean |ŷ_k - y_k| of the positions, per index and
+      over all; ``vel_error``: the same for velocities (units/s);
+    * ``line_error_<k>`` / ``line_error``: the same for the straight line from start to
+      goal at the key times (a learning-free reference the upper level must beat);
+    * ``waypoint_collision_rate``: share of sampled waypoint sets with a waypoint inside
+      a wall (the ball penetrating it), and ``data_waypoint_collision_rate`` for the
+      true waypoints.
+    """
+    samples, true = np.asarray(samples, np.float64), np.asarray(true, np.float64)
+    err = samples - true[:, None]
+    pos_err = np.linalg.norm(err[..., :2], axis=-1).mean(axis=(0, 1))
+    frac = (np.asarray(times[1:-1], np.float64) / float(times[-1]))[None, :, None]
+    start, goal = np.asarray(cond[:, None, :2], np.float64), np.asarray(cond[:, None, 4:6])
+    line = start + frac * (goal - start)
+    line_err = np.linalg.norm(line - true[..., :2], axis=-1).mean(axis=0)
+
+    def in_wall(points: np.ndarray) -> np.ndarray:
+        return penetration(maze, points[..., :2]).max(axis=-1) > collision_tolerance
+
+    out = {"pos_error": float(pos_err.mean()), "line_error": float(line_err.mean()),
+           "vel_error": float(np.linalg.norm(err[..., 2:], axis=-1).mean()),
+           "waypoint_collision_rate": float(in_wall(samples).mean()),
+           "data_waypoint_collision_rate": float(in_wall(true).mean())}
+    for k, (e, ell) in enumerate(zip(pos_err, line_err, strict=True)):
+        out[f"pos_error_{k}"], out[f"line_error_{k}"] = float(e), float(ell)
+    return out, (err ** 2).mean(axis=(0, 1))

@@ -7,7 +7,7 @@ import torch
 from hdiff.tasks.maze2d.cost import collision_cost
 from hdiff.tasks.maze2d.geometry import densify, penetration, wall_distance
 from hdiff.tasks.maze2d.layouts import Maze
-from hdiff.tasks.maze2d.metrics import score, success
+from hdiff.tasks.maze2d.metrics import score, success, waypoint_report
 
 UMAZE = Maze("umaze")
 
@@ -105,6 +105,55 @@ def test_waypoint_collision_rate_counts_plans_with_a_waypoint_in_a_wall():
     inside[1] = (-1.0, 0.2)                             # 0.3 deep in wall (2, 1)
     plans["waypoints"] = np.concatenate([np.stack([free, inside]), np.zeros((2, 3, 2))], -1)
     assert score(plans)["waypoint_collision_rate"] == 0.5
+
+
+def test_diagnostics_on_hand_built_plans():
+    """Two plans along the same free path: the second starts 0.3 off its start, has a
+    waypoint 0.3 deep in a wall and runs 0.2 to the side of its prior; only the first
+    succeeds (the second's goal is missed by 0.6)."""
+    path = smoothed_bfs_path(UMAZE, (1, 1), (3, 1))
+    one = plans_of(path, path[-1])
+    plans = {k: v if k == "maze" else np.repeat(v, 2, axis=0) for k, v in one.items()}
+    plans["starts"][1, :2] += (0.3, 0.0)
+    plans["goals"][1] += (0.0, 0.6)
+    free = path[[40, 120, 200]]
+    inside = free.copy()
+    inside[1] = (-1.0, 0.2)
+    plans["waypoints"] = np.concatenate([np.stack([free, inside]), np.zeros((2, 3, 2))], -1)
+    plans["prior_positions"] = plans["positions"].copy()
+    plans["prior_positions"][1, :, 1] += 0.2
+    m = score(plans)
+    assert m["success_rate"] == 0.5
+    assert m["start_error"] == pytest.approx(0.15)              # mean of 0 and 0.3
+    assert m["success_rate_wp_free"] == 1.0 and m["success_rate_wp_in_wall"] == 0.0
+    assert m["plan_prior_rms"] == pytest.approx(0.1)            # mean of 0 and 0.2
+    plans["waypoints"][1] = plans["waypoints"][0]
+    assert np.isnan(score(plans)["success_rate_wp_in_wall"])    # no plan in that group
+
+
+def test_waypoint_report_known_errors_and_straight_line():
+    """True waypoints on the straight start-goal line (umaze's free bottom corridor):
+    the line's error is 0; samples shifted by (0.4, -0.3) have position error 0.5 and
+    squared error 0.16 / 0.09; samples pushed into the wall below are counted."""
+    start, goal = np.array([-1.0, -1.0]), np.array([1.0, -1.0])
+    times = np.array([0, 40, 80, 127])
+    frac = (times[1:-1] / 127.0)[:, None]
+    true = np.zeros((1, 2, 4))
+    true[0, :, :2] = start + frac * (goal - start)
+    cond = np.r_[start, 0.0, 0.0, goal][None]
+    samples = np.repeat(true[:, None], 2, axis=1)
+    samples[..., 0] += 0.4
+    samples[..., 1] -= 0.3
+    metrics, mse = waypoint_report(UMAZE, samples, true, cond, times)
+    assert metrics["line_error"] == pytest.approx(0.0, abs=1e-12)
+    assert metrics["pos_error_0"] == pytest.approx(0.5)
+    assert metrics["pos_error"] == pytest.approx(0.5)
+    np.testing.assert_allclose(mse[:, :2], [[0.16, 0.09]] * 2)
+    assert metrics["waypoint_collision_rate"] == 0.0
+    samples[0, 1, 1, 1] = -1.5                   # the ball 0.1 into the outer wall
+    metrics, _ = waypoint_report(UMAZE, samples, true, cond, times)
+    assert metrics["waypoint_collision_rate"] == 0.5
+    assert metrics["data_waypoint_collision_rate"] == 0.0
 
 
 def test_densify_bounds_spacing():

@@ -1,0 +1,13 @@
+# GP mean (learning-free reference): plans tau = xi, the GP posterior mean through the upper
+# level's key states, with hgpmp's prior and K_y; no lower-level network, nothing to train.
+kind: gp_mean
+prediction: x0         # unused (no network); kept so the config validates like hgpmp's
+inpaint: false
+structured_noise: true
+calibrated_ky: true    # K_y = the upper level's measured errors (false: conf/task key_var)
+ky_scale: 1.0
+gp:
+  model: constant_velocity
+  qc: auto
+  qc_scale: 1.0
+  start_cov: 100.0

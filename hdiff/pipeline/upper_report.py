@@ -1,0 +1,56 @@
+"""The trained upper level on held-out windows: its errors, and K_y calibrated from them.
+
+After the upper level trains, it samples ``samples_per_window`` key sets for each of
+``n_windows`` random windows of the task's ``val`` split (never trained on).  The task
+(:meth:`hdiff.tasks.base.Task.upper_report`) turns them into ``upper/*`` metrics and a
+calibration: the mean squared error of the samples against the windows' true key
+states, per key index and dimension.  That error, not the samples' spread, is what K_y
+means (the variance of an observation Y around the true trajectory), and it includes
+the spread: E‖ŷ − y‖² = ‖E ŷ − y‖² + tr Cov ŷ.  The calibration is stored in the upper
+level's model file (``config["calibration"]``) and as ``calibration.json`` in its run,
+so every lower level trained or evaluated with this upper level uses it.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import DictConfig
+
+from hdiff.planners.stats import sample_items
+from hdiff.tracking import log_file, log_metrics
+
+
+def assess_upper(upper, data_dir: Path, n_windows: int = 1000, samples_per_window: int = 4,
+                 seed: int = 0) -> tuple[dict[str, float], dict[str, Any] | None]:
+    """(metrics, calibration) of ``upper`` on held-out windows (see the module docstring)."""
+    items = sample_items(upper.task.dataset(Path(data_dir), "val"), n_windows, seed)
+    n = len(items["upper_cond"])
+    cond = np.repeat(items["upper_cond"], samples_per_window, axis=0)
+    gen = torch.Generator().manual_seed(seed)
+    flat = upper.sample(cond, gen)
+    samples = flat.reshape(n, samples_per_window, *flat.shape[1:])
+    return upper.task.upper_report(samples, items)
+
+
+def report_upper(upper, cfg: DictConfig, mlc, run_id: str) -> None:
+    """Assess ``upper``, log ``upper/*`` metrics and ``calibration.json`` to its run and
+    keep the calibration in its config (exported with the model)."""
+    rep = cfg.experiment.upper.get("report", {})
+    metrics, calibration = assess_upper(
+        upper.eval(), Path(cfg.data_dir), int(rep.get("n_windows", 1000)),
+        int(rep.get("samples_per_window", 4)), int(cfg.seed))
+    upper.config["calibration"] = calibration
+    log_metrics(mlc, run_id, {f"upper/{k}": v for k, v in metrics.items()}, step=0)
+    if calibration is not None:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "calibration.json"
+            path.write_text(json.dumps(calibration, indent=1))
+            log_file(mlc, run_id, path)
+    print("[hdiff] upper level on held-out windows: "
+          + ", ".join(f"{k}={v:.3g}" for k, v in metrics.items() if "_error_" not in k))
