@@ -92,22 +92,23 @@ def test_table1_two_parallel_jobs_land_and_relaunch_skips(workdir):
 
 @pytest.mark.parametrize(("name", "grid"), [
     ("table2", ["hydra.sweeper.params.task=maze2d_umaze", "hydra.sweeper.params.seed=0",
-                "hydra.sweeper.params.method='diffuser,edmp'"]),
+                "hydra.sweeper.params.method='edmp,gp_mean'"]),
     ("training_efficiency", ["hydra.sweeper.params.task=kuka_stack",
                              "hydra.sweeper.params.seed=0",
                              "hydra.sweeper.params.method='diffuser,hgpmp'"]),
-    ("ablations", ["seed=0", "ablation=isotropic_noise,waypoints_4"]),  # command-line form
+    ("ablations", ["seed=0", "ablation=fixed_ky,eps_prediction,waypoints_4"]),  # CLI form
 ])
-def test_two_tiny_jobs_per_sweep(workdir, name, grid):
+def test_tiny_jobs_per_sweep(workdir, name, grid):
     launch(workdir, name, *grid)
     runs = lower_runs(workdir, name)
-    assert len(runs) == 2 and all(r.info.status == "FINISHED" for r in runs)
+    assert len(runs) == (3 if name == "ablations" else 2)
+    assert all(r.info.status == "FINISHED" for r in runs)
     if name == "ablations":
-        assert {r.data.tags["hdiff.ablation"] for r in runs} == {"isotropic_noise",
+        assert {r.data.tags["hdiff.ablation"] for r in runs} == {"fixed_ky", "eps_prediction",
                                                                  "waypoints_4"}
         mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
         parent = mlc.get_run(runs[0].data.tags["mlflow.parentRunId"]).data.params
-        assert parent["sweep.params.ablation"] == "isotropic_noise,waypoints_4"
+        assert parent["sweep.params.ablation"] == "fixed_ky,eps_prediction,waypoints_4"
         assert parent["sweep.params.seed"] == "0"
 
 
