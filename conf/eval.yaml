@@ -11,6 +11,7 @@ closed_loop: true
 upper_run: null             # KeyCond/hgpmp: evaluate with this upper level instead
 expect_task: null           # e.g. maze2d_umaze: refuse a checkpoint of another task
 tracking_uri: null
+data_dir: data              # accepted like hdiff-train's (evaluation tasks need no dataset)
 mlflow_experiment: hdiff
 runs_dir: runs
 device: auto

@@ -16,6 +16,10 @@ def run(cfg: DictConfig) -> None:
     task = get_task(cfg.task)
     given = OmegaConf.to_container(cfg.overrides, resolve=True)
     overrides = {k: v for k, v in given.items() if v is not None}
+    bad = {k: v for k, v in overrides.items() if int(v) < 1}
+    if bad:
+        raise ValueError(f"hdiff-datagen: {', '.join(f'{k}={v}' for k, v in bad.items())} must "
+                         "be >= 1 (omit it to use the task config's default).")
     path = task.generate_dataset(Path(cfg.data_dir), int(cfg.seed), overrides)
     print(f"dataset written to {path}")
 

@@ -38,6 +38,14 @@ def validate(cfg: DictConfig) -> None:
             raise ValueError(f"method.gp.qc must be 'auto' or positive, got {gp.qc}.")
     if int(cfg.experiment.steps) < 1:
         raise ValueError(f"experiment.steps must be >= 1, got {cfg.experiment.steps}.")
+    ev = cfg.experiment.eval
+    if int(ev.final_tasks) < 0:
+        raise ValueError(f"experiment.eval.final_tasks must be >= 0 (0: no final evaluation), "
+                         f"got {ev.final_tasks}.")
+    if int(ev.every) > 0 and int(ev.n_tasks) < 1:
+        raise ValueError(f"experiment.eval.n_tasks must be >= 1 while experiment.eval.every > 0 "
+                         f"(set experiment.eval.every=0 for no evaluation during training), got "
+                         f"{ev.n_tasks}.")
     if cls.needs_upper and cfg.upper_run is None and int(cfg.experiment.upper.steps) < 1:
         raise ValueError("experiment.upper.steps must be >= 1 (or pass upper_run=<run id>).")
 

@@ -48,6 +48,10 @@ def load_with_upper(run: str, cfg: DictConfig):
     """The planner of ``run``, with its own upper level or ``cfg.upper_run`` (if set)."""
     path = resolve_model(run, cfg)
     planner = checkpoints.load(path, expect_task=cfg.get("expect_task"))
+    if isinstance(planner, UpperPlanner):
+        raise ValueError(f"{run} is an upper-level model (key states only, no trajectories); "
+                         "evaluate a lower level with it: hdiff-eval run=<KeyCond/hgpmp/gp_mean "
+                         f"run> upper_run={run}.")
     other = cfg.get("upper_run")
     if not getattr(planner, "needs_upper", False):
         if other:
@@ -110,6 +114,9 @@ def run_evaluation(cfg: DictConfig) -> dict[str, Any]:
     or, with ``cfg.upper_run``, the lower level evaluated with that upper level in a run of
     its own (tags ``hdiff.lower_run`` and ``hdiff.upper_run``), which leaves the training
     run's own evaluation, and so the sweep tables, as they were."""
+    if int(cfg.n_tasks) < 1:
+        raise ValueError(f"n_tasks must be >= 1 (the number of evaluation tasks), got "
+                         f"{cfg.n_tasks}.")
     planner = load_with_upper(str(cfg.run), cfg)
     train_run = None if Path(str(cfg.run)).suffix == ".pt" else str(cfg.run)
     cfg.experiment.eval.closed_loop = cfg.closed_loop

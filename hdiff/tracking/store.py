@@ -250,12 +250,14 @@ def get_run(run_id: str, tracking_uri: str | None = None) -> Run:
         if err.error_code in ("RESOURCE_DOES_NOT_EXIST", "INVALID_PARAMETER_VALUE"):
             raise ValueError(
                 f"no MLflow run {run_id!r} in {uri}; check the id (`mlflow runs list "
-                "--experiment-id <id>`) and pass the store with --tracking-uri or "
-                "MLFLOW_TRACKING_URI"
+                "--experiment-id <id>`) and name the store: tracking_uri=<uri> for "
+                "hdiff-train/hdiff-eval, --tracking-uri <uri> for hdiff-replay/hdiff-report, "
+                "or MLFLOW_TRACKING_URI"
             ) from err
         raise ValueError(
             f"cannot read run {run_id!r} from the MLflow store {uri} ({err.message}); "
-            "start the server or pass the right --tracking-uri / MLFLOW_TRACKING_URI"
+            "start the server or name the right store (tracking_uri=<uri>, --tracking-uri "
+            "<uri> or MLFLOW_TRACKING_URI)"
         ) from err
 
 

@@ -23,3 +23,12 @@ def test_demo_writes_plot(tmp_path):
 
     path = gp_demo(tmp_path, horizon=32, n_samples=4)
     assert path.exists() and path.stat().st_size > 10_000
+
+
+def test_datagen_refuses_a_non_positive_size(tmp_path):
+    exe = Path(sys.executable).parent / "hdiff-datagen"
+    out = subprocess.run([str(exe), "task=maze2d_umaze", "n_steps=0",
+                          f"data_dir={tmp_path}"], capture_output=True, text=True, timeout=120)
+    assert out.returncode != 0
+    assert "n_steps=0 must be >= 1" in out.stderr
+    assert not any(tmp_path.iterdir())                   # nothing was generated

@@ -152,6 +152,12 @@ def test_eval_with_another_upper_level_is_a_run_of_its_own(workdir, trained, lon
     cfg.run = trained["diffuser"]["train_run_id"]
     with pytest.raises(ValueError, match="has no upper level"):
         run_evaluation(cfg)
+    cfg.run, cfg.upper_run = upper, None
+    with pytest.raises(ValueError, match="is an upper-level model.*upper_run="):
+        run_evaluation(cfg)
+    cfg.run, cfg.n_tasks = lower, 0
+    with pytest.raises(ValueError, match="n_tasks must be >= 1"):
+        run_evaluation(cfg)
 
 
 def test_resume_continues_the_step_count(workdir):
@@ -231,6 +237,8 @@ def test_hgpmp_without_structure_is_the_isotropic_ddpm(workdir, trained):
     (["method=hgpmp", "method.ky_scale=-1"], "ky_scale"),
     (["method=hgpmp", "method.gp.qc=-2"], "qc"),
     (["method=hgpmp", "task.key_var.waypoint_pos_var=-0.1"], "K_y"),
+    (["experiment.eval.final_tasks=-2"], "experiment.eval.final_tasks"),
+    (["experiment.eval.n_tasks=0"], "experiment.eval.n_tasks"),
 ])
 def test_bad_config_fails_before_training(workdir, overrides, match):
     with pytest.raises(ValueError, match=match):
