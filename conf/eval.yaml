@@ -15,3 +15,6 @@ data_dir: data              # accepted like hdiff-train's (evaluation tasks need
 mlflow_experiment: hdiff
 runs_dir: runs
 device: auto
+planner:                    # how evaluations sample the lower level
+  sample_steps: null        # null: the full ancestral chain; k: structured DDIM, k denoiser calls
+  eta: 0.0                  # DDIM noise scale (0: deterministic; 1 with all steps: ancestral)

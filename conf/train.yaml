@@ -20,3 +20,6 @@ device: auto                # Lightning accelerator: auto | cpu | gpu
 devices: 1                  # >1: multi-GPU DDP (on SLURM set tasks_per_node to match)
 strategy: auto              # Lightning strategy, e.g. ddp
 threads: null               # torch CPU threads; with n parallel jobs use cores/n (1 here)
+planner:                    # how evaluations sample the lower level
+  sample_steps: null        # null: the full ancestral chain; k: structured DDIM, k denoiser calls
+  eta: 0.0                  # DDIM noise scale (0: deterministic; 1 with all steps: ancestral)

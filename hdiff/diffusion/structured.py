@@ -10,6 +10,15 @@ On u = τ − ξ this is DDPM with covariance K, so with K = L Lᵀ and white ε
     τ^i = √ᾱ_i τ^0 + (1 − √ᾱ_i) ξ + √(1 − ᾱ_i) L ε,
     ‖μ̃_i − μ_θ‖²_{K⁻¹} = β_i² / (α_i (1 − ᾱ_i)) ‖ε − ε_θ‖²            (eq. 16, ε form)
                        = c1_i² (τ^0 − τ̂^0)ᵀ K⁻¹ (τ^0 − τ̂^0)           (eq. 16, x0 form)
+Few-step sampling (DDIM, Song et al. 2021, eq. 12, carried over to N(ξ, K)).  On u = τ − ξ
+the marginal is u_i = √ᾱ_i u_0 + √(1 − ᾱ_i) L ε, so DDIM's update holds with L ε in place
+of ε.  From step i to the next smaller step j of a strided subset (ᾱ_0 = 1), with the
+predicted û_0 = τ̂^0 − ξ:
+    L ε̂ = (u_i − √ᾱ_i û_0) / √(1 − ᾱ_i)        (no matrix: L ε̂ is a residual)
+    u_j  = √ᾱ_j û_0 + √(1 − ᾱ_j − σ²) L ε̂ + σ L z,
+    σ    = η √((1 − ᾱ_j)/(1 − ᾱ_i)) √(1 − ᾱ_i/ᾱ_j).
+With K = I it is DDIM; with η = 1 and j = i − 1, σ² = β̃_i and the mean is μ̃_i, i.e. the
+ancestral step N(μ̃_i, β̃_i K).
 ``prior=None`` everywhere means ξ = 0, K = I: standard DDPM.  Step indices i are (B,)
 long tensors in [1, N]; entry i − 1 of each schedule array belongs to step i.
 """
@@ -123,6 +132,29 @@ class StructuredDiffusion:
         return self._at(self.c1, i, m).reshape(-1) ** 2 * m
 
     # ---- reverse process (Alg. 3) ------------------------------------------------------
+    def strided_steps(self, k: int) -> list[int]:
+        """The k steps round(N (m + 1) / k), m = 0..k−1, ascending (k = N: all of 1..N;
+        k = 1: [N]), the subset a k-call sampler visits."""
+        if not 1 <= int(k) <= self.n_steps:
+            raise ValueError(f"sample_steps must lie in [1, {self.n_steps}] (the number of "
+                             f"diffusion steps), got {k}.")
+        k = int(k)
+        return [round(self.n_steps * (m + 1) / k) for m in range(k)]
+
+    def ddim_step(self, x_i: torch.Tensor, x0: torch.Tensor, i: int, j: int, prior=None,
+                  eta: float = 0.0) -> tuple[torch.Tensor, float]:
+        """(deterministic part of τ^j, σ) of the structured DDIM update (module docstring);
+        τ^j = mean + σ L z.  ``j = 0`` is the clean end (ᾱ_0 = 1)."""
+        prior = self._prior(prior, x0)
+        xi = self._mean(prior, x0)
+        ab_i = float(self.alphas_cumprod[i - 1])
+        ab_j = 1.0 if j == 0 else float(self.alphas_cumprod[j - 1])
+        sigma = float(eta) * ((1 - ab_j) / (1 - ab_i) * (1 - ab_i / ab_j)) ** 0.5
+        u0 = x0 - xi
+        l_eps = (x_i - xi - ab_i ** 0.5 * u0) / (1 - ab_i) ** 0.5
+        mean = xi + ab_j ** 0.5 * u0 + max(1 - ab_j - sigma ** 2, 0.0) ** 0.5 * l_eps
+        return mean, sigma
+
     def p_sample_loop(self, denoiser: Denoiser, prior=None, n: int | None = None, *,
                       shape: tuple[int, int] | None = None,
                       generator: torch.Generator | None = None,
@@ -130,13 +162,16 @@ class StructuredDiffusion:
                       inpaint: Callable[[torch.Tensor], torch.Tensor] | None = None,
                       guide: Callable[[torch.Tensor, int], torch.Tensor] | None = None,
                       return_chain: bool = False, dtype: torch.dtype = torch.float32,
-                      device: torch.device | str = "cpu"):
-        """τ^N ~ N(ξ, K); τ^{i−1} ~ N(μ_θ(τ^i, i), β̃_i K) for i = N..1.
+                      device: torch.device | str = "cpu", sample_steps: int | None = None,
+                      eta: float = 0.0):
+        """τ^N ~ N(ξ, K); τ^{i−1} ~ N(μ_θ(τ^i, i), β̃_i K) for i = N..1 (Alg. 3); with
+        ``sample_steps=k`` instead the structured DDIM update (module docstring, noise scale
+        ``eta``) over :meth:`strided_steps` (k), i.e. k denoiser calls.
 
         ``denoiser(τ^i, i)`` returns ε̂ or τ̂^0 per ``prediction``; ``clip`` bounds τ̂^0;
         ``guide(μ, i)`` may shift the posterior mean (EDMP); ``inpaint(τ)`` re-imposes
         known entries after every step (Diffuser).  With ``prior=None`` pass ``shape=(H, d)``.
-        Returns τ^0, or (τ^0, chain) with chain of shape (N + 1, B, H, d), chain[0] = τ^N.
+        Returns τ^0, or (τ^0, chain) with chain of shape (calls + 1, B, H, d), chain[0] = τ^N.
         """
         if prior is None:
             if shape is None or n is None:
@@ -157,6 +192,24 @@ class StructuredDiffusion:
         if inpaint is not None:
             x = inpaint(x)
         chain = [x] if return_chain else None
+        if sample_steps is not None:
+            steps = self.strided_steps(sample_steps)[::-1] + [0]
+            for step, nxt in zip(steps[:-1], steps[1:], strict=True):
+                i = torch.full((n,), step, dtype=torch.long)
+                with torch.no_grad():
+                    out = denoiser(x, i.to(device))
+                x0 = out if self.prediction == "x0" else self.predict_x0(x, i, out, prior)
+                if clip is not None:
+                    x0 = x0.clamp(-clip, clip)
+                mean, sigma = self.ddim_step(x, x0, step, nxt, prior, eta)
+                if guide is not None:
+                    mean = guide(mean, step)
+                x = mean + sigma * noise() if nxt > 0 and sigma > 0 else mean
+                if inpaint is not None:
+                    x = inpaint(x)
+                if chain is not None:
+                    chain.append(x)
+            return (x, torch.stack(chain)) if return_chain else x
         for step in range(self.n_steps, 0, -1):
             i = torch.full((n,), step, dtype=torch.long)
             with torch.no_grad():

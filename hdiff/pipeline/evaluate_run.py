@@ -76,13 +76,17 @@ def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks
     (its final evaluation), or a run of its own in ``cfg.mlflow_experiment``."""
     task, exp = planner.task, cfg.experiment
     conditions = task.eval_conditions(n_tasks, int(task.cfg.eval.seed))
-    result = plan_tasks(planner, conditions, seed=int(cfg.seed), return_chain=True)
+    sampler = cfg.get("planner") or {}
+    steps = sampler.get("sample_steps")
+    result = plan_tasks(planner, conditions, seed=int(cfg.seed), return_chain=True,
+                        sample_steps=None if steps is None else int(steps),
+                        eta=float(sampler.get("eta", 0.0)))
     metrics = metrics_of(planner, result, closed_loop=bool(exp.eval.get("closed_loop", False)))
     uri = resolve_tracking_uri(cfg.tracking_uri)
     mlc = client(uri)
     tags = {f"{TAG}task": task.cfg.name, f"{TAG}method": planner.name,
             f"{TAG}seed": str(cfg.seed), f"{TAG}scale": str(exp.name), f"{TAG}role": "eval",
-            **(tags or {})}
+            f"{TAG}sample_steps": "full" if steps is None else str(steps), **(tags or {})}
     if train_run_id is not None:
         parent = get_run(train_run_id, uri)
         experiment_id = parent.info.experiment_id

@@ -20,7 +20,8 @@ class GPMean(HierarchicalGPMP):
     def uses_key_features(self) -> bool:
         return False
 
-    def reverse(self, prior, keys, conditions, mask, values, generator, return_chain):
+    def reverse(self, prior, keys, conditions, mask, values, generator, return_chain,
+                sample_steps=None, eta=0.0):
         """ξ itself; the 'chain' is the single state ξ."""
         if prior is None:
             raise ValueError("gp_mean plans the GP posterior mean and needs key states; "

@@ -138,17 +138,19 @@ def test_eval_with_another_upper_level_is_a_run_of_its_own(workdir, trained, lon
         cfg = compose("eval", overrides=[
             f"run={lower}", f"upper_run={upper}", "experiment=smoke", "n_tasks=3",
             "closed_loop=false", f"tracking_uri=sqlite:///{workdir / 'mlflow.db'}",
-            f"runs_dir={workdir / 'runs'}"])
+            f"runs_dir={workdir / 'runs'}", "planner.sample_steps=2"])
     out = run_evaluation(cfg)
     mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
     tags = mlc.get_run(out["eval_run_id"]).data.tags
     assert tags["hdiff.lower_run"] == lower and tags["hdiff.upper_run"] == upper
+    assert tags["hdiff.sample_steps"] == "2"
     assert "mlflow.parentRunId" not in tags
     assert mlc.get_run(lower).data.tags["hdiff.eval_run"] == trained["hgpmp"]["eval_run_id"]
     used = load_with_upper(lower, cfg).upper.state_dict()
     for ref, same in ((longer_upper, True), (trained["hgpmp"], False)):
         weights = checkpoints.load(Path(workdir / "runs" / ref["upper_run_id"] / "planner.pt"))
         assert all(torch.equal(v, weights.state_dict()[k]) for k, v in used.items()) == same
+    cfg.planner.sample_steps = None
     cfg.run = trained["diffuser"]["train_run_id"]
     with pytest.raises(ValueError, match="has no upper level"):
         run_evaluation(cfg)
@@ -259,3 +261,35 @@ def test_checkpoint_of_another_task_is_refused(trained):
 
     with pytest.raises(ValueError, match="trained on task"):
         checkpoints.load(Path(trained["diffuser"]["model"]), expect_task="kuka_stack")
+
+
+def test_bench_sampling_runs_every_method_at_few_calls(workdir, trained, tmp_path):
+    import csv
+    import runpy
+    import sys
+
+    from hdiff.cli.bench import BENCH_DIR
+
+    argv = ["sampling", "--experiment", "hdiff", "--task", "maze2d_umaze", "--seed", "0",
+            "--scale", "smoke", "--tracking-uri", f"sqlite:///{workdir / 'mlflow.db'}",
+            "--runs-dir", str(workdir / "runs"), "--calls", "full", "2", "1",
+            "--n-tasks", "2", "--latency-repeats", "1", "--out", str(tmp_path)]
+    old = sys.argv
+    sys.argv = [str(BENCH_DIR / "sampling.py"), *argv[1:]]
+    try:
+        runpy.run_path(sys.argv[0], run_name="__main__")
+    finally:
+        sys.argv = old
+    with (tmp_path / "sampling.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    got = {(r["method"], r["calls"]) for r in rows}
+    for method in ("diffuser", "diffuser_keycond", "edmp", "hgpmp"):
+        assert {(method, "4"), (method, "2"), (method, "1")} <= got   # smoke: 4 steps
+    assert ("gp_mean", "0") in got
+    ref = next(r for r in rows if r["method"] == "diffuser" and r["sampler"] == "ancestral")
+    assert float(ref["speedup_batch1"]) == 1.0
+    assert (tmp_path / "sampling.png").stat().st_size > 10_000
+    mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
+    exp = mlc.get_experiment_by_name("hdiff-bench")
+    run = mlc.search_runs([exp.experiment_id])[0]
+    assert "sampling/hgpmp/k1/success_rate" in run.data.metrics
