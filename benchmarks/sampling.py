@@ -6,6 +6,7 @@ For each (method, k): open-loop success, velocity MAE and AR on the task's evalu
 tasks, and the planning time per plan at batch 1 (median of ``--latency-repeats``) and at
 batch ``--n-tasks``, both as a ratio to Diffuser's full chain measured in the same run.
 Times include the upper level (KeyCond, hgpmp, gp_mean: 32 calls of its small MLP);
+``--truncate I0`` adds hgpmp's truncated chain, started at N(ξ, (1 − ᾱ_{I0}) K);
 gp_mean makes no lower-level call and is one row.  Writes ``sampling.md``, ``sampling.csv``
 and ``sampling.png`` to ``--out`` and logs them with every number to an MLflow run
 (experiment ``hdiff-bench``).
@@ -40,15 +41,25 @@ def timed(fn) -> tuple[float, object]:
     return time.perf_counter() - t0, out
 
 
-def measure(planner, conditions, one, k: int | None, repeats: int, seed: int) -> dict:
-    seconds, result = timed(lambda: plan_tasks(planner, conditions, seed=seed, sample_steps=k))
+def measure(planner, conditions, one, k: int | None, repeats: int, seed: int,
+            start: int | None = None) -> dict:
+    def run(cond):
+        return plan_tasks(planner, cond, seed=seed, sample_steps=k, start_step=start)
+
+    seconds, result = timed(lambda: run(conditions))
     scores = planner.task.score(result["plans"], closed_loop=False)
-    lat = [timed(lambda: plan_tasks(planner, one, seed=seed, sample_steps=k))[0]
-           for _ in range(repeats + 1)][1:]                       # the first call warms up
+    lat = [timed(lambda: run(one))[0] for _ in range(repeats + 1)][1:]   # first: warm-up
     n = len(conditions["upper_cond"])
     return {"success_rate": scores["success_rate"], "velocity_mae": scores.get("velocity_mae"),
             "roughness": scores["roughness"], "batch1_s": float(np.median(lat)),
             "batchn_s": seconds / n}
+
+
+def add(rows: list[dict], method: str, calls: int, sampler: str, m: dict, n: int) -> None:
+    rows.append({"method": method, "calls": calls, "sampler": sampler, **m})
+    print(f"{method:<18} calls {calls:>4} ({sampler:<16}) success {m['success_rate']:.2f}  "
+          f"AR {m['roughness']:.4f}  batch1 {m['batch1_s'] * 1e3:7.1f} ms  batch{n} "
+          f"{m['batchn_s'] * 1e3:6.1f} ms/plan", flush=True)
 
 
 def plot(rows: list[dict], path: Path, title: str) -> Path:
@@ -59,11 +70,14 @@ def plot(rows: list[dict], path: Path, title: str) -> Path:
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for method in order_methods(list({r["method"] for r in rows})):
-        pts = sorted((r["calls"], r["success_rate"]) for r in rows if r["method"] == method)
-        if method == "gp_mean":
-            ax.axhline(pts[0][1], color="gray", ls="--", label=method_label(method))
-            continue
-        ax.plot(*zip(*pts, strict=True), marker="o", label=method_label(method))
+        for sampler in sorted({r["sampler"] for r in rows if r["method"] == method}):
+            pts = sorted((r["calls"], r["success_rate"]) for r in rows
+                         if r["method"] == method and r["sampler"] in (sampler, "ancestral"))
+            if sampler == "none":
+                ax.axhline(pts[0][1], color="gray", ls="--", label=method_label(method))
+            elif sampler != "ancestral":
+                label = method_label(method) + ("" if sampler == "ddim" else f" ({sampler})")
+                ax.plot(*zip(*pts, strict=True), marker="o", label=label)
     ax.set_xscale("log", base=2)
     ax.set_xlabel("lower-level denoiser calls per plan")
     ax.set_ylabel("open-loop success rate")
@@ -88,6 +102,8 @@ def main(argv=None) -> None:
     p.add_argument("--tracking-uri", default=None)
     p.add_argument("--runs-dir", default="runs")
     p.add_argument("--calls", nargs="+", default=list(CALLS))
+    p.add_argument("--truncate", type=int, default=None, metavar="I0",
+                   help="also hgpmp's truncated chain from step I0 at every k <= I0")
     p.add_argument("--n-tasks", type=int, default=100)
     p.add_argument("--latency-repeats", type=int, default=3)
     p.add_argument("--out", type=Path, default=Path("results/cpu/sampling"))
@@ -96,7 +112,10 @@ def main(argv=None) -> None:
     sweep = None if args.experiment else args.sweep
     runs = load_runs(args.tracking_uri, sweep=sweep, experiment=args.experiment,
                      scale=args.scale, tasks=[args.task], seeds=[args.seed])
-    jobs = {m: j for (t, m, s), j in runs.finished_cells().items()}
+    jobs = {}          # per method the newest finished training run (not standalone evals)
+    for job in sorted((j for j in runs.jobs if j.finished and j.train_run is not None
+                       and runs.in_grid(j)), key=lambda j: j.start_time):
+        jobs[job.method] = job
     if "diffuser" not in jobs:
         raise SystemExit(f"hdiff-bench sampling: {runs.source} has no finished diffuser "
                          f"run of {args.task} seed {args.seed} at scale {args.scale}: the "
@@ -118,12 +137,11 @@ def main(argv=None) -> None:
                 continue
             m = measure(planner, conditions, one, steps, args.latency_repeats, int(args.seed))
             sampler = {"full": "ancestral", "0": "none"}.get(k, "ddim")
-            rows.append({"method": method, "calls": n_steps if k == "full" else int(k),
-                         "sampler": sampler, **m})
-            print(f"{method:<18} calls {rows[-1]['calls']:>4} ({rows[-1]['sampler']:<9}) "
-                  f"success {m['success_rate']:.2f}  AR {m['roughness']:.4f}  "
-                  f"batch1 {m['batch1_s'] * 1e3:7.1f} ms  batch{args.n_tasks} "
-                  f"{m['batchn_s'] * 1e3:6.1f} ms/plan", flush=True)
+            add(rows, method, n_steps if k == "full" else int(k), sampler, m, args.n_tasks)
+            if method == "hgpmp" and args.truncate and steps and steps <= args.truncate:
+                m = measure(planner, conditions, one, steps, args.latency_repeats,
+                            int(args.seed), start=args.truncate)
+                add(rows, method, steps, f"ddim from i0={args.truncate}", m, args.n_tasks)
     ref = next(r for r in rows if r["method"] == "diffuser" and r["sampler"] == "ancestral")
     for r in rows:
         r["speedup_batch1"] = ref["batch1_s"] / r["batch1_s"]

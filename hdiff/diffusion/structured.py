@@ -132,14 +132,18 @@ class StructuredDiffusion:
         return self._at(self.c1, i, m).reshape(-1) ** 2 * m
 
     # ---- reverse process (Alg. 3) ------------------------------------------------------
-    def strided_steps(self, k: int) -> list[int]:
-        """The k steps round(N (m + 1) / k), m = 0..k−1, ascending (k = N: all of 1..N;
-        k = 1: [N]), the subset a k-call sampler visits."""
-        if not 1 <= int(k) <= self.n_steps:
-            raise ValueError(f"sample_steps must lie in [1, {self.n_steps}] (the number of "
-                             f"diffusion steps), got {k}.")
+    def strided_steps(self, k: int, start: int | None = None) -> list[int]:
+        """The k steps round(s (m + 1) / k), m = 0..k−1, ascending, s = ``start`` or N
+        (k = N: all of 1..N; k = 1: [s]): the subset a k-call sampler visits."""
+        top = self.n_steps if start is None else int(start)
+        if not 1 <= top <= self.n_steps:
+            raise ValueError(f"start_step must lie in [1, {self.n_steps}] (the number of "
+                             f"diffusion steps), got {start}.")
+        if not 1 <= int(k) <= top:
+            raise ValueError(f"sample_steps must lie in [1, {top}] (the steps from "
+                             f"start_step or the number of diffusion steps), got {k}.")
         k = int(k)
-        return [round(self.n_steps * (m + 1) / k) for m in range(k)]
+        return [round(top * (m + 1) / k) for m in range(k)]
 
     def ddim_step(self, x_i: torch.Tensor, x0: torch.Tensor, i: int, j: int, prior=None,
                   eta: float = 0.0) -> tuple[torch.Tensor, float]:
@@ -163,10 +167,13 @@ class StructuredDiffusion:
                       guide: Callable[[torch.Tensor, int], torch.Tensor] | None = None,
                       return_chain: bool = False, dtype: torch.dtype = torch.float32,
                       device: torch.device | str = "cpu", sample_steps: int | None = None,
-                      eta: float = 0.0):
+                      eta: float = 0.0, start_step: int | None = None):
         """τ^N ~ N(ξ, K); τ^{i−1} ~ N(μ_θ(τ^i, i), β̃_i K) for i = N..1 (Alg. 3); with
         ``sample_steps=k`` instead the structured DDIM update (module docstring, noise scale
-        ``eta``) over :meth:`strided_steps` (k), i.e. k denoiser calls.
+        ``eta``) over :meth:`strided_steps` (k), i.e. k denoiser calls.  ``start_step=i0``
+        (with ``sample_steps``) truncates the chain: it starts from q(τ^{i0} | τ^0 = ξ) =
+        N(ξ, (1 − ᾱ_{i0}) K), the marginal when the clean plan is the prior mean, which
+        suits hgpmp, whose ξ already carries the key states.
 
         ``denoiser(τ^i, i)`` returns ε̂ or τ̂^0 per ``prediction``; ``clip`` bounds τ̂^0;
         ``guide(μ, i)`` may shift the posterior mean (EDMP); ``inpaint(τ)`` re-imposes
@@ -188,12 +195,17 @@ class StructuredDiffusion:
         def noise() -> torch.Tensor:
             return prior.sample_noise(n, generator).to(dtype=dtype, device=device)
 
-        x = xi + noise()
+        if start_step is not None and sample_steps is None:
+            raise ValueError("start_step needs sample_steps (the truncated chain is sampled "
+                             "with the DDIM update); set planner.sample_steps as well.")
+        scale = 1.0 if start_step is None else float(
+            1 - self.alphas_cumprod[int(start_step) - 1]) ** 0.5
+        x = xi + scale * noise()
         if inpaint is not None:
             x = inpaint(x)
         chain = [x] if return_chain else None
         if sample_steps is not None:
-            steps = self.strided_steps(sample_steps)[::-1] + [0]
+            steps = self.strided_steps(sample_steps, start_step)[::-1] + [0]
             for step, nxt in zip(steps[:-1], steps[1:], strict=True):
                 i = torch.full((n,), step, dtype=torch.long)
                 with torch.no_grad():

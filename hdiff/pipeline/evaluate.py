@@ -19,10 +19,10 @@ from hdiff.tracking import log_denoising_chain, open_recording
 
 def plan_tasks(planner, conditions: dict[str, np.ndarray], seed: int = 0,
                return_chain: bool = False, sample_steps: int | None = None,
-               eta: float = 0.0) -> dict[str, Any]:
+               eta: float = 0.0, start_step: int | None = None) -> dict[str, Any]:
     """Run the upper level (if any) and the lower level on ``conditions``; the lower level
     with ``sample_steps`` denoiser calls (structured DDIM, noise scale ``eta``) or, when
-    None, its full ancestral chain."""
+    None, its full ancestral chain; ``start_step`` truncates the DDIM chain."""
     gen = torch.Generator().manual_seed(seed)
     t0 = time.perf_counter()
     extras: dict[str, np.ndarray] = {}
@@ -35,7 +35,7 @@ def plan_tasks(planner, conditions: dict[str, np.ndarray], seed: int = 0,
         keys = planner.task.keys_from_upper(extras["upper"], conditions)
         extras.update({k: np.asarray(v) for k, v in keys.items()})
     out = planner.plan(conditions, keys, gen, return_chain=return_chain,
-                       sample_steps=sample_steps, eta=eta)
+                       sample_steps=sample_steps, eta=eta, start_step=start_step)
     seconds = time.perf_counter() - t0
     if out["extra"] is not None:  # single-level planners' own upper-target channels
         extras["upper"] = out["extra"].cpu().numpy().squeeze(-1)

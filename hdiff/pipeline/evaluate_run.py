@@ -80,7 +80,8 @@ def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks
     steps = sampler.get("sample_steps")
     result = plan_tasks(planner, conditions, seed=int(cfg.seed), return_chain=True,
                         sample_steps=None if steps is None else int(steps),
-                        eta=float(sampler.get("eta", 0.0)))
+                        eta=float(sampler.get("eta", 0.0)),
+                        start_step=sampler.get("start_step"))
     metrics = metrics_of(planner, result, closed_loop=bool(exp.eval.get("closed_loop", False)))
     uri = resolve_tracking_uri(cfg.tracking_uri)
     mlc = client(uri)

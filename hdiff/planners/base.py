@@ -202,13 +202,14 @@ class LowerPlanner(DiffusionModule):
     @torch.no_grad()
     def plan(self, conditions: dict[str, np.ndarray], keys: dict[str, np.ndarray] | None,
              generator: torch.Generator | None = None, return_chain: bool = False,
-             sample_steps: int | None = None, eta: float = 0.0
-             ) -> dict[str, torch.Tensor | None]:
+             sample_steps: int | None = None, eta: float = 0.0,
+             start_step: int | None = None) -> dict[str, torch.Tensor | None]:
         """Alg. 3 for evaluation conditions (and upper-level keys), in world units:
         ``traj`` (B, H, d), ``extra`` (B, H, e) or None, ``chain`` (N+1, B, H, d) or None,
         ``prior_mean`` (B, H, d): the GP posterior mean ξ (methods with a prior) or None.
         ``sample_steps=k``: the structured DDIM sampler with k denoiser calls and noise
-        scale ``eta`` (:meth:`StructuredDiffusion.p_sample_loop`); None: the full chain."""
+        scale ``eta`` (:meth:`StructuredDiffusion.p_sample_loop`), from ``start_step`` if
+        given (the truncated chain); None: the full chain."""
         dev = self.device
         mask = torch.as_tensor(conditions["inpaint_mask"], device=dev)
         values = torch.as_tensor(conditions["inpaint_values"], dtype=torch.float32, device=dev)
@@ -224,7 +225,7 @@ class LowerPlanner(DiffusionModule):
                                         self.key_variances(keys["key_var"]))
         prior = self.make_prior(nkeys) if nkeys is not None else None
         x, chain = self.reverse(prior, nkeys, conditions, mask, values, generator,
-                                return_chain, sample_steps, eta)
+                                return_chain, sample_steps, eta, start_step)
         world = self.normalizer.inverse(x)
         xi = None if prior is None else self.normalizer.inverse(
             prior.mean.to(dtype=torch.float32, device=dev).expand(n, h, -1))
@@ -233,7 +234,8 @@ class LowerPlanner(DiffusionModule):
                 "prior_mean": None if xi is None else xi[..., :d]}
 
     def reverse(self, prior, keys, conditions, mask, values, generator, return_chain,
-                sample_steps=None, eta=0.0) -> tuple[torch.Tensor, torch.Tensor | None]:
+                sample_steps=None, eta=0.0, start_step=None
+                ) -> tuple[torch.Tensor, torch.Tensor | None]:
         """Alg. 3's reverse chain in normalised coordinates: τ^0 and the chain (or None)."""
         dev = self.device
         net = self.ema.module
@@ -249,6 +251,6 @@ class LowerPlanner(DiffusionModule):
             denoise, prior, n=mask.shape[0], shape=tuple(mask.shape[1:]), generator=generator,
             clip=self.clip, inpaint=self.inpainter(mask, values),
             guide=self.make_guide(conditions), return_chain=return_chain, device=dev,
-            sample_steps=sample_steps, eta=eta)
+            sample_steps=sample_steps, eta=eta, start_step=start_step)
         return out if return_chain else (out, None)
 

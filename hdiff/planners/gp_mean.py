@@ -21,7 +21,7 @@ class GPMean(HierarchicalGPMP):
         return False
 
     def reverse(self, prior, keys, conditions, mask, values, generator, return_chain,
-                sample_steps=None, eta=0.0):
+                sample_steps=None, eta=0.0, start_step=None):
         """ξ itself; the 'chain' is the single state ξ."""
         if prior is None:
             raise ValueError("gp_mean plans the GP posterior mean and needs key states; "

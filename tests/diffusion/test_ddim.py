@@ -109,3 +109,25 @@ def test_all_steps_with_eta_one_matches_the_ancestral_sampler_in_distribution():
     assert ((a.mean(0) - b.mean(0)).abs() <= 5 * se + 1e-12).all()
     ratio = b.std(0) / a.std(0).clamp(min=1e-12)
     assert ((ratio - 1).abs()[a.std(0) > 1e-6] < 0.04).all()
+
+
+def test_truncated_chain_starts_from_the_scaled_prior():
+    """start_step = i0: the first denoiser input is N(ξ, (1 − ᾱ_{i0}) K) (Monte Carlo), and
+    the calls visit the strided steps below i0."""
+    post = small_posterior()
+    diff = StructuredDiffusion(16, "cosine", prediction="x0")
+    seen = []
+
+    def record(x, i):
+        seen.append((x.clone(), int(i[0])))
+        return denoiser(x, i)
+
+    diff.p_sample_loop(record, post, n=20_000, sample_steps=3, start_step=6,
+                       generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    assert [step for _, step in seen] == [6, 4, 2]
+    first = seen[0][0]
+    std = (post.dense_covariance().diagonal() * (1 - diff.alphas_cumprod[5])).sqrt()
+    torch.testing.assert_close(first.std(0).reshape(-1), std, rtol=0.03, atol=1e-6)
+    torch.testing.assert_close(first.mean(0), post.mean, rtol=0, atol=0.02)
+    with pytest.raises(ValueError, match="needs sample_steps"):
+        diff.p_sample_loop(denoiser, post, n=2, start_step=6)

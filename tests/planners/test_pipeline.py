@@ -273,7 +273,8 @@ def test_bench_sampling_runs_every_method_at_few_calls(workdir, trained, tmp_pat
     argv = ["sampling", "--experiment", "hdiff", "--task", "maze2d_umaze", "--seed", "0",
             "--scale", "smoke", "--tracking-uri", f"sqlite:///{workdir / 'mlflow.db'}",
             "--runs-dir", str(workdir / "runs"), "--calls", "full", "2", "1",
-            "--n-tasks", "2", "--latency-repeats", "1", "--out", str(tmp_path)]
+            "--n-tasks", "2", "--latency-repeats", "1", "--truncate", "2",
+            "--out", str(tmp_path)]
     old = sys.argv
     sys.argv = [str(BENCH_DIR / "sampling.py"), *argv[1:]]
     try:
@@ -286,6 +287,8 @@ def test_bench_sampling_runs_every_method_at_few_calls(workdir, trained, tmp_pat
     for method in ("diffuser", "diffuser_keycond", "edmp", "hgpmp"):
         assert {(method, "4"), (method, "2"), (method, "1")} <= got   # smoke: 4 steps
     assert ("gp_mean", "0") in got
+    truncated = {r["calls"] for r in rows if r["sampler"] == "ddim from i0=2"}
+    assert truncated == {"2", "1"}                   # hgpmp only, k <= i0
     ref = next(r for r in rows if r["method"] == "diffuser" and r["sampler"] == "ancestral")
     assert float(ref["speedup_batch1"]) == 1.0
     assert (tmp_path / "sampling.png").stat().st_size > 10_000
