@@ -4,7 +4,8 @@ DDIM sampler of ``hdiff.diffusion.structured``, deterministic, η = 0).
 
 For each (method, k): open-loop success, velocity MAE and AR on the task's evaluation
 tasks, and the planning time per plan at batch 1 (median of ``--latency-repeats``) and at
-batch ``--n-tasks``, both as a ratio to Diffuser's full chain measured in the same run.
+batch ``--n-tasks``, both as a ratio to Diffuser's full chain measured in the same run
+(planning only: upper level, GP conditioning and the lower chain; not the scoring).
 Times include the upper level (KeyCond, hgpmp, gp_mean: 32 calls of its small MLP);
 ``--truncate I0`` adds hgpmp's truncated chain, started at N(ξ, (1 − ᾱ_{I0}) K);
 gp_mean makes no lower-level call and is one row.  Writes ``sampling.md``, ``sampling.csv``
@@ -20,12 +21,12 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-import time
 from pathlib import Path
 
 import numpy as np
 from omegaconf import OmegaConf
 
+from analysis.curves import COLORS
 from analysis.paper import method_label, order_methods
 from analysis.runs import load_runs
 from hdiff.pipeline.evaluate import plan_tasks
@@ -35,24 +36,17 @@ from hdiff.tracking import client, get_or_create_experiment, log_file, log_metri
 CALLS = ("full", "32", "16", "8", "4", "2", "1")
 
 
-def timed(fn) -> tuple[float, object]:
-    t0 = time.perf_counter()
-    out = fn()
-    return time.perf_counter() - t0, out
-
-
 def measure(planner, conditions, one, k: int | None, repeats: int, seed: int,
             start: int | None = None) -> dict:
     def run(cond):
         return plan_tasks(planner, cond, seed=seed, sample_steps=k, start_step=start)
 
-    seconds, result = timed(lambda: run(conditions))
+    result = run(conditions)
     scores = planner.task.score(result["plans"], closed_loop=False)
-    lat = [timed(lambda: run(one))[0] for _ in range(repeats + 1)][1:]   # first: warm-up
-    n = len(conditions["upper_cond"])
+    lat = [run(one)["seconds_per_plan"] for _ in range(repeats + 1)][1:]   # first: warm-up
     return {"success_rate": scores["success_rate"], "velocity_mae": scores.get("velocity_mae"),
             "roughness": scores["roughness"], "batch1_s": float(np.median(lat)),
-            "batchn_s": seconds / n}
+            "batchn_s": float(result["seconds_per_plan"])}
 
 
 def add(rows: list[dict], method: str, calls: int, sampler: str, m: dict, n: int) -> None:
@@ -71,13 +65,15 @@ def plot(rows: list[dict], path: Path, title: str) -> Path:
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for method in order_methods(list({r["method"] for r in rows})):
         for sampler in sorted({r["sampler"] for r in rows if r["method"] == method}):
+            with_full = (sampler, "ancestral") if sampler == "ddim" else (sampler,)
             pts = sorted((r["calls"], r["success_rate"]) for r in rows
-                         if r["method"] == method and r["sampler"] in (sampler, "ancestral"))
+                         if r["method"] == method and r["sampler"] in with_full)
             if sampler == "none":
                 ax.axhline(pts[0][1], color="gray", ls="--", label=method_label(method))
             elif sampler != "ancestral":
                 label = method_label(method) + ("" if sampler == "ddim" else f" ({sampler})")
-                ax.plot(*zip(*pts, strict=True), marker="o", label=label)
+                ax.plot(*zip(*pts, strict=True), marker="o", label=label,
+                        color=COLORS.get(method), ls="-" if sampler == "ddim" else ":")
     ax.set_xscale("log", base=2)
     ax.set_xlabel("lower-level denoiser calls per plan")
     ax.set_ylabel("open-loop success rate")

@@ -204,35 +204,24 @@ class StructuredDiffusion:
         if inpaint is not None:
             x = inpaint(x)
         chain = [x] if return_chain else None
-        if sample_steps is not None:
-            steps = self.strided_steps(sample_steps, start_step)[::-1] + [0]
-            for step, nxt in zip(steps[:-1], steps[1:], strict=True):
-                i = torch.full((n,), step, dtype=torch.long)
-                with torch.no_grad():
-                    out = denoiser(x, i.to(device))
-                x0 = out if self.prediction == "x0" else self.predict_x0(x, i, out, prior)
-                if clip is not None:
-                    x0 = x0.clamp(-clip, clip)
-                mean, sigma = self.ddim_step(x, x0, step, nxt, prior, eta)
-                if guide is not None:
-                    mean = guide(mean, step)
-                x = mean + sigma * noise() if nxt > 0 and sigma > 0 else mean
-                if inpaint is not None:
-                    x = inpaint(x)
-                if chain is not None:
-                    chain.append(x)
-            return (x, torch.stack(chain)) if return_chain else x
-        for step in range(self.n_steps, 0, -1):
+        steps = (list(range(self.n_steps, 0, -1)) if sample_steps is None
+                 else self.strided_steps(sample_steps, start_step)[::-1]) + [0]
+        for step, nxt in zip(steps[:-1], steps[1:], strict=True):
             i = torch.full((n,), step, dtype=torch.long)
             with torch.no_grad():
                 out = denoiser(x, i.to(device))
             x0 = out if self.prediction == "x0" else self.predict_x0(x, i, out, prior)
             if clip is not None:
                 x0 = x0.clamp(-clip, clip)
-            mean, var = self.q_posterior(x, x0, i, prior)
+            if sample_steps is None:       # ancestral: N(μ̃_i, β̃_i K)
+                mean, var = self.q_posterior(x, x0, i, prior)
+                sigma = var.to(like).sqrt().reshape(-1, 1, 1)
+            else:                          # structured DDIM (module docstring)
+                mean, sigma = self.ddim_step(x, x0, step, nxt, prior, eta)
             if guide is not None:
                 mean = guide(mean, step)
-            x = mean if step == 1 else mean + var.to(like).sqrt().reshape(-1, 1, 1) * noise()
+            noisy = nxt > 0 and (sample_steps is None or sigma > 0)
+            x = mean + sigma * noise() if noisy else mean
             if inpaint is not None:
                 x = inpaint(x)
             if chain is not None:
