@@ -48,7 +48,7 @@ def gp_demo(out_dir: Path, horizon: int = 128, n_samples: int = 16, seed: int = 
     return path
 
 
-def maze_demo(out_dir: Path, steps: int, n_data: int, n_tasks: int) -> dict:
+def maze_demo(out_dir: Path, steps: int, n_data: int, n_tasks: int, upper_steps: int) -> dict:
     from hydra import compose, initialize_config_dir
 
     from hdiff.cli import CONF_DIR
@@ -59,7 +59,7 @@ def maze_demo(out_dir: Path, steps: int, n_data: int, n_tasks: int) -> dict:
     overrides = [
         "task=maze2d_umaze", "method=hgpmp", "experiment=cpu", f"data_dir={out_dir / 'data'}",
         f"tracking_uri=sqlite:///{out_dir / 'mlflow.db'}", f"runs_dir={out_dir / 'runs'}",
-        f"experiment.steps={steps}", f"experiment.upper.steps={steps}",
+        f"experiment.steps={steps}", f"experiment.upper.steps={upper_steps}",
         f"experiment.eval.every={max(1, steps // 3)}", f"experiment.eval.final_tasks={n_tasks}",
         f"experiment.checkpoint_every={steps}", f"task.datagen.n_steps={n_data}",
         "resume=true",
@@ -72,14 +72,16 @@ def maze_demo(out_dir: Path, steps: int, n_data: int, n_tasks: int) -> dict:
     except FileNotFoundError:
         print(f"generating {n_data} Maze2D umaze steps into {cfg.data_dir}")
         task.generate_dataset(Path(cfg.data_dir), 0, {"n_steps": n_data})
-    print(f"training hgpmp (upper + lower level, {steps} steps each) ...")
+    print(f"training hgpmp (upper level {upper_steps} steps, lower level {steps} steps) ...")
     return run_training(cfg)
 
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("demo_out"))
-    parser.add_argument("--steps", type=int, default=600, help="training steps per level")
+    parser.add_argument("--steps", type=int, default=600, help="lower-level training steps")
+    parser.add_argument("--upper-steps", type=int, default=3000,
+                        help="upper-level training steps (its MLP is cheap: ~15 ms a step)")
     parser.add_argument("--data-steps", type=int, default=100_000)
     parser.add_argument("--tasks", type=int, default=10, help="evaluation tasks")
     parser.add_argument("--gp-only", action="store_true", help="only the GP-core picture")
@@ -88,7 +90,7 @@ def main(argv=None) -> None:
     gp_demo(args.out)
     if args.gp_only:
         return
-    out = maze_demo(args.out, args.steps, args.data_steps, args.tasks)
+    out = maze_demo(args.out, args.steps, args.data_steps, args.tasks, args.upper_steps)
     run_dir = Path(out["out_dir"])
     print("\nwhere to look:")
     print(f"  plans picture   {run_dir / 'plans.png'}")
