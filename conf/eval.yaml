@@ -1,6 +1,7 @@
 # hdiff-eval run=<MLflow run id | path/to/planner.pt> [n_tasks=100] [upper_run=<id | .pt>]
 defaults:
   - experiment: cpu
+  - planner: ancestral      # conf/planner: planner.sample_steps=8 for few-step DDIM
   - hydra: quiet
   - _self_
 
@@ -15,7 +16,3 @@ data_dir: data              # accepted like hdiff-train's (evaluation tasks need
 mlflow_experiment: hdiff
 runs_dir: runs
 device: auto
-planner:                    # how evaluations sample the lower level
-  sample_steps: null        # null: the full ancestral chain; k: structured DDIM, k denoiser calls
-  eta: 0.0                  # DDIM noise scale (0: deterministic; 1 with all steps: ancestral)
-  start_step: null          # with sample_steps: start at N(xi, (1 - abar_i0) K) (hgpmp's truncated chain)

@@ -4,6 +4,7 @@ defaults:
   - method: hgpmp
   - experiment: cpu
   - ablation: none          # conf/ablation/*: one-factor variations of hgpmp
+  - planner: ancestral      # conf/planner: planner.sample_steps=8 for few-step DDIM
   - hydra: quiet
   - _self_
 
@@ -20,7 +21,3 @@ device: auto                # Lightning accelerator: auto | cpu | gpu
 devices: 1                  # >1: multi-GPU DDP (on SLURM set tasks_per_node to match)
 strategy: auto              # Lightning strategy, e.g. ddp
 threads: null               # torch CPU threads; with n parallel jobs use cores/n (1 here)
-planner:                    # how evaluations sample the lower level
-  sample_steps: null        # null: the full ancestral chain; k: structured DDIM, k denoiser calls
-  eta: 0.0                  # DDIM noise scale (0: deterministic; 1 with all steps: ancestral)
-  start_step: null          # with sample_steps: start at N(xi, (1 - abar_i0) K) (hgpmp's truncated chain)

@@ -137,15 +137,27 @@ def _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir) -> dict[st
         run_name=f"{cfg.task.name}/{method}/s{cfg.seed}/{exp['name']}",
         tags={k: str(v) for k, v in tags.items()})
     run_id = logger.run_id
-    if not module.trainable:
-        return _export_untrained(module, cfg, logger, upper_ref, runs_dir / run_id)
     if ckpt is None:
         params = flatten_config({"config": {k: v for k, v in module.config.items()
                                             if k != "stats"}, "experiment": exp})
         log_params(logger.experiment, run_id, params)
     run_dir = runs_dir / run_id
-    ckpt_dir = run_dir / "checkpoints"
-    callbacks: list[L.Callback] = [LastCheckpoint(ckpt_dir, exp["checkpoint_every"])]
+    if module.trainable:
+        _train(module, cfg, role, dataset, exp, logger, run_dir, ckpt)
+    else:   # a learning-free method (gp_mean): its run holds params and model
+        retry_locked(lambda: logger.experiment.set_terminated(run_id))
+        print(f"[hdiff] {module.name} learns nothing: exporting its model")
+    if role == "upper":
+        report_upper(module, cfg, logger.experiment, run_id)
+    model = checkpoints.export(module, run_dir / "planner.pt", upper_ref)
+    log_file(logger.experiment, run_id, model, "model")
+    return {"run_id": run_id, "model": str(model), "reused": False}
+
+
+def _train(module, cfg, role, dataset, exp, logger, run_dir: Path, ckpt: str | None) -> None:
+    """Lightning's fit with the checkpoint, evaluation and progress callbacks."""
+    callbacks: list[L.Callback] = [LastCheckpoint(run_dir / "checkpoints",
+                                                  exp["checkpoint_every"])]
     if role == "lower" and int(exp["eval"]["every"]) > 0:
         callbacks.append(EvalCallback(exp["eval"]["every"], exp["eval"]["n_tasks"],
                                       cfg.task.eval.seed))
@@ -161,28 +173,7 @@ def _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir) -> dict[st
         enable_checkpointing=False)
     with warnings.catch_warnings():  # the frozen EMA copy is in eval mode by design
         warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode")
-        if ckpt is None:
-            trainer.fit(module, train_dataloaders=_loader(dataset, exp, role))
-        else:
-            trainer.fit(module, train_dataloaders=_loader(dataset, exp, role), ckpt_path=ckpt)
-    if role == "upper":
-        report_upper(module, cfg, logger.experiment, run_id)
-    model = checkpoints.export(module, run_dir / "planner.pt", upper_ref)
-    log_file(logger.experiment, run_id, model, "model")
-    return {"run_id": run_id, "model": str(model), "reused": False}
-
-
-def _export_untrained(module, cfg, logger, upper_ref, run_dir: Path) -> dict[str, str]:
-    """A learning-free method (gp_mean): nothing to fit; its run holds params and model."""
-    run_id = logger.run_id
-    params = flatten_config({"config": {k: v for k, v in module.config.items() if k != "stats"},
-                             "experiment": OmegaConf.to_container(cfg.experiment, resolve=True)})
-    log_params(logger.experiment, run_id, params)
-    model = checkpoints.export(module, run_dir / "planner.pt", upper_ref)
-    log_file(logger.experiment, run_id, model, "model")
-    retry_locked(lambda: logger.experiment.set_terminated(run_id))
-    print(f"[hdiff] {module.name} learns nothing: exported its model to {model}")
-    return {"run_id": run_id, "model": str(model), "reused": False}
+        trainer.fit(module, train_dataloaders=_loader(dataset, exp, role), ckpt_path=ckpt)
 
 
 def join_sweep(uri: str, run, name: str) -> None:

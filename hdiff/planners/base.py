@@ -157,9 +157,9 @@ class LowerPlanner(DiffusionModule):
                              "attached; train with hdiff-train or pass upper_run=<run id>.")
         return self.upper.calibration
 
-    def key_variances(self, var) -> torch.Tensor:
-        """K_y's diagonal per key: the calibrated one (broadcast) or ``var`` as given."""
-        cal = self.calibration()
+    def key_variances(self, var, cal: dict[str, Any] | None) -> torch.Tensor:
+        """K_y's diagonal per key: the calibrated one ``cal["key_var"]`` (broadcast), or
+        ``var`` as given when ``cal`` is None."""
         var = torch.as_tensor(var, dtype=torch.float64)
         if cal is None:
             return var
@@ -168,9 +168,10 @@ class LowerPlanner(DiffusionModule):
     # ---- training ----------------------------------------------------------------------
     def training_step(self, batch: dict[str, torch.Tensor], _idx: int) -> torch.Tensor:
         if self.needs_upper:
-            batch = {**batch, "key_var": self.key_variances(batch["key_var"])}
-        if self.needs_upper and self.config["method"].get("perturb", True):
-            batch = self.task.perturb_keys(batch, self._perturb_gen, self.calibration())
+            cal = self.calibration()
+            batch = {**batch, "key_var": self.key_variances(batch["key_var"], cal)}
+            if self.config["method"].get("perturb", True):
+                batch = self.task.perturb_keys(batch, self._perturb_gen, cal)
         traj, mask, values = self._with_extra(batch["traj"], batch["upper_target"],
                                               batch["inpaint_mask"], batch["inpaint_values"])
         x0 = self.normalizer(traj)
@@ -222,7 +223,8 @@ class LowerPlanner(DiffusionModule):
             nkeys = self.normalize_keys(keys["key_times"],
                                         torch.as_tensor(keys["key_values"], dtype=torch.float32,
                                                         device=dev),
-                                        self.key_variances(keys["key_var"]))
+                                        self.key_variances(keys["key_var"],
+                                                           self.calibration()))
         prior = self.make_prior(nkeys) if nkeys is not None else None
         x, chain = self.reverse(prior, nkeys, conditions, mask, values, generator,
                                 return_chain, sample_steps, eta, start_step)

@@ -114,7 +114,7 @@ def test_calibrated_key_variances_replace_the_configured_ones(setup):
                                    atol=2e-5)
         fixed = planner(setup, "gp_mean", "method.calibrated_ky=false").plan(cond, keys, None)
         assert np.abs(fixed["traj"].numpy() - got).max() > 1e-3   # K_y matters here
-        var = p.key_variances(torch.as_tensor(keys["key_var"]))
+        var = p.key_variances(torch.as_tensor(keys["key_var"]), p.calibration())
         assert torch.equal(var[0], torch.as_tensor(cal_var))
     finally:
         setup["upper"].config.pop("calibration")
