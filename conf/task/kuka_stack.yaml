@@ -9,11 +9,13 @@ n_bins: 10          # timing bins -> C(10,2) = 45 (grasp, release) pairs
 val_fraction: 0.05  # the last 5% of demos form split=val
 key_states:
   # diagonal K_y of [initial, grasp, release] joint states (rad^2); 3 scalars or 3 x 7
-  key_var: [1.0e-6, 1.0e-3, 1.0e-3]
+  key_var: [1.0e-6, 1.0e-3, 1.0e-3]   # the fixed K_y (ablation=fixed_ky); by default the
+                                     # upper level's calibration replaces grasp/release
+  min_var: 1.0e-6   # rad^2, calibrated K_y of the IK keys (their value error is zero)
   # bins used when predicted flags hold no grasp/release pair (the data's modal bins)
   default_bins: [2, 7]
   flag_threshold: 0.5
-perturb:            # Alg. 2 (dC, dY) for lower-level training
+perturb:            # Alg. 2 (dC, dY) without a calibration (ablation=fixed_ky)
   shift_prob: 0.3   # per key (grasp, release): probability of a timing shift
   max_shift: 1      # whole bins
   value_std: 0.02   # rad, Gaussian noise on grasp/release joint values
@@ -22,7 +24,6 @@ eval:
   seed: 12345
   grasp_tol: 0.025  # m, tool to grasp point at the first 0->1 flag
   place_tol: 0.025  # m, tool to stacking point at the first 1->0 flag
-  executed: false   # also replay plans in pybullet (slower)
 cost:
   softmin_temp: 0.01  # m, temperature of the soft minimum over time (EDMP cost)
 datagen:
@@ -37,6 +38,7 @@ datagen:
   q0_halfwidth: [2.5, 0.5, 0.8, 0.6, 1.0, 0.6, 1.5]  # rad, start = rest pose +- U(halfwidth)
   q0_min_height: 0.25         # m, lowest start tool height
   grasp_gap: 0.01             # m, tool above the block top at grasp (and at release)
+  attach_tol: ${..eval.grasp_tol}  # m, replay attaches a block only this close to its grasp point
   approach_height: [0.06, 0.12]  # m, pre-grasp / retreat height above the key points
   lift_height: [0.12, 0.2]       # m, lift / pre-place height above the key points
   short_segment: [6, 10]      # steps of descend, lift, place and retreat segments

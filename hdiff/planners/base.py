@@ -4,6 +4,9 @@ A method is a subclass that answers three questions, each a hook:
 
 * :meth:`LowerPlanner.make_prior` — which corruption N(ξ, K)? (``None``: N(0, I))
 * :meth:`LowerPlanner.uses_key_features` — does the denoiser see key-state features?
+* :meth:`LowerPlanner.uses_task_vector` — does it see the task vector ``upper_cond``?
+  (default: the single-level planners on tasks whose scene inpainting cannot impose,
+  ``Task.single_level_cond``; KUKA's block layout and targets)
 * :meth:`LowerPlanner.make_guide` — is the reverse mean guided by a cost (EDMP)?
 * :meth:`LowerPlanner.reverse` — how is the plan drawn from the prior?  (default Alg. 3;
   ``gp_mean``, a method with ``trainable = False``, returns ξ itself)
@@ -27,23 +30,28 @@ import torch
 from torch import nn
 
 from hdiff.diffusion import StructuredDiffusion
-from hdiff.nets import KeyEncoder, build_unet
+from hdiff.nets import MLP, KeyEncoder, build_unet
 from hdiff.planners.module import DiffusionModule
 from hdiff.planners.normalizer import MinMaxNormalizer
 
 
 class Denoiser(nn.Module):
-    """UNet plus the optional key encoder (Y, C) → UNet condition (paper Sec. V-B)."""
+    """UNet plus the optional condition encoders → the UNet's condition vector: the key
+    encoder over (Y, C) (paper Sec. V-B) or an MLP over the normalised task vector."""
 
-    def __init__(self, unet: nn.Module, key_encoder: KeyEncoder | None):
+    def __init__(self, unet: nn.Module, key_encoder: KeyEncoder | None,
+                 task_encoder: MLP | None = None):
         super().__init__()
-        self.unet, self.key_encoder = unet, key_encoder
+        self.unet, self.key_encoder, self.task_encoder = unet, key_encoder, task_encoder
 
-    def forward(self, x, i, keys: dict[str, torch.Tensor] | None = None):
-        cond = None
+    def forward(self, x, i, keys: dict[str, torch.Tensor] | None = None,
+                task_vec: torch.Tensor | None = None):
+        parts = []
         if self.key_encoder is not None:
-            cond = self.key_encoder(keys["values"], keys["times"], keys["mask"])
-        return self.unet(x, i, cond)
+            parts.append(self.key_encoder(keys["values"], keys["times"], keys["mask"]))
+        if self.task_encoder is not None:
+            parts.append(self.task_encoder(task_vec))
+        return self.unet(x, i, torch.cat(parts, -1) if parts else None)
 
 
 class LowerPlanner(DiffusionModule):
@@ -67,6 +75,8 @@ class LowerPlanner(DiffusionModule):
         if self.extra:
             low, high = low + list(stats["upper_min"]), high + list(stats["upper_max"])
         self.normalizer = MinMaxNormalizer(low, high)
+        if self.uses_task_vector():
+            self.cond_norm = MinMaxNormalizer(stats["cond_min"], stats["cond_max"], eps=1e-2)
         self.diffusion = StructuredDiffusion(model["n_steps"], model.get("schedule", "cosine"),
                                              prediction=method.get("prediction", "x0"))
         self.inpaint_enabled = bool(method.get("inpaint", True))
@@ -79,20 +89,33 @@ class LowerPlanner(DiffusionModule):
 
     def _build_denoiser(self, d: int) -> Denoiser:
         model, stats = self.config["model"], self.config["stats"]
-        encoder = None
+        enc = dict(model.get("key_encoder", {}))
+        encoder = task_encoder = None
         if self.uses_key_features():
-            enc = dict(model.get("key_encoder", {}))
             encoder = KeyEncoder(n_keys=stats["n_keys"], key_dim=len(self.task.key_dims),
                                  horizon=self.task.horizon, with_mask=True, **enc)
+        if self.uses_task_vector():
+            task_encoder = MLP(len(stats["cond_min"]), int(enc.get("out_dim", 64)),
+                               hidden=int(enc.get("hidden", 128)))
+        cond_dim = sum(e.out_dim for e in (encoder, task_encoder) if e is not None)
         unet = build_unet(model["unet"], transition_dim=d, out_dim=self.output_channels(d),
-                          cond_dim=encoder.out_dim if encoder is not None else 0,
-                          zero_output=self.residual_output())
+                          cond_dim=cond_dim, zero_output=self.residual_output())
         unet.check_horizon(self.task.horizon)
-        return Denoiser(unet, encoder)
+        return Denoiser(unet, encoder, task_encoder)
 
     # ---- hooks -------------------------------------------------------------------------
     def uses_key_features(self) -> bool:
         return False
+
+    def uses_task_vector(self) -> bool:
+        return self.task.single_level_cond and not self.needs_upper
+
+    def task_vector(self, upper_cond) -> torch.Tensor | None:
+        """The normalised task vector for the denoiser, or None when it sees none."""
+        if not self.uses_task_vector():
+            return None
+        return self.cond_norm(torch.as_tensor(upper_cond, dtype=torch.float32,
+                                              device=self.device))
 
     def residual_output(self) -> bool:
         """Whether the denoiser's output is added to :meth:`residual_base`; its output
@@ -185,7 +208,8 @@ class LowerPlanner(DiffusionModule):
         inpaint = self.inpainter(mask, values)
         if inpaint is not None:
             x_i = inpaint(x_i)
-        out = self.denoiser(x_i, i, keys if self.uses_key_features() else None)
+        out = self.denoiser(x_i, i, keys if self.uses_key_features() else None,
+                            self.task_vector(batch["upper_cond"]))
         base = self.residual_base(prior)
         if base is not None:
             out = out + base.to(out)
@@ -242,11 +266,12 @@ class LowerPlanner(DiffusionModule):
         dev = self.device
         net = self.ema.module
         feats = keys if self.uses_key_features() else None
+        task_vec = self.task_vector(conditions["upper_cond"])
         base = self.residual_base(prior)
         base = None if base is None else base.to(dtype=torch.float32, device=dev)
 
         def denoise(x, i):
-            out = net(x, i, feats)
+            out = net(x, i, feats, task_vec)
             return out if base is None else out + base
 
         out = self.diffusion.p_sample_loop(

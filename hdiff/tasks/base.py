@@ -58,6 +58,9 @@ class Task(ABC):
     lower_positions_only: bool
     #: whether single-level planners also diffuse ``upper_target`` (see module docstring)
     single_level_extra: bool = False
+    #: whether single-level planners' denoisers see the task vector ``upper_cond`` (the
+    #: scene and targets that inpainting cannot impose; KUKA)
+    single_level_cond: bool = False
 
     def __init__(self, cfg: DictConfig):
         self.cfg = cfg

@@ -37,11 +37,12 @@ from hdiff.tasks.kuka.demos import (
     script_motion,
 )
 from hdiff.tasks.kuka.keys import (
-    bin_steps,
     contact_times,
     perturb_timing_and_values,
     select_targets,
-    snap_pair,
+    snap_flags,
+    step_bin,
+    uniform_shifts,
 )
 from hdiff.tasks.kuka.kinematics import ee_position, ee_position_np
 from hdiff.tasks.kuka.scene import Scene
@@ -56,9 +57,12 @@ def upper_cond_vector(q0: np.ndarray, blocks: np.ndarray, grasp: int, release: i
 
 
 def score(plans: dict[str, np.ndarray], executed: bool = False) -> dict[str, float]:
-    """Metrics of a KUKA ``plans`` dict (see :mod:`plans`): ``success_rate``,
-    ``grasp_rate``, ``place_rate``, ``roughness`` (AR, rad), ``dataset_roughness`` when the
-    plans carry it, and ``executed_success_rate`` when ``executed``."""
+    """Metrics of a KUKA ``plans`` dict (see :mod:`plans`): the paper's geometric
+    ``success_rate`` (with the plan's snapped ``flags``), ``grasp_rate``, ``place_rate``,
+    ``success_rate_raw`` (the planner's raw thresholded flags, when the plans carry
+    ``raw_flags``), ``key_fallback_rate``, ``roughness`` (AR, rad), ``dataset_roughness``
+    when the plans carry it, and with ``executed`` the pybullet replay's
+    ``executed_success_rate`` and ``executed_grasp_rate``."""
     need = {"joints", "flags", "grasp_point", "place_point"}
     if not need <= set(plans):
         raise ValueError(f"plans lack {sorted(need - set(plans))}; build them with "
@@ -67,18 +71,30 @@ def score(plans: dict[str, np.ndarray], executed: bool = False) -> dict[str, flo
     if joints.ndim != 3 or joints.shape[-1] != 7:
         raise ValueError(f"plans['joints'] has shape {joints.shape}; expected (B, H, 7) joint "
                          "positions in radians")
-    ev = plan_lib.evaluate(joints, np.asarray(plans["flags"]), np.asarray(plans["grasp_point"]),
-                           np.asarray(plans["place_point"]),
-                           float(plans.get("grasp_tol", plan_lib.GRASP_TOL)),
-                           float(plans.get("place_tol", plan_lib.PLACE_TOL)))
+    tols = (float(plans.get("grasp_tol", plan_lib.GRASP_TOL)),
+            float(plans.get("place_tol", plan_lib.PLACE_TOL)))
+    g_pt, p_pt = np.asarray(plans["grasp_point"]), np.asarray(plans["place_point"])
+    ev = plan_lib.evaluate(joints, np.asarray(plans["flags"]), g_pt, p_pt, *tols)
     out = {"success_rate": float(ev["success"].mean()),
            "grasp_rate": float(ev["grasp_ok"].mean()),
            "place_rate": float(ev["place_ok"].mean()),
            "roughness": plan_lib.roughness(joints)}
+    if "raw_flags" in plans:
+        raw = plan_lib.evaluate(joints, np.asarray(plans["raw_flags"]), g_pt, p_pt, *tols)
+        out["success_rate_raw"] = float(raw["success"].mean())
+    if "key_fallback" in plans:
+        out["key_fallback_rate"] = float(np.mean(plans["key_fallback"]))
+    for key in ("grasp_delay", "release_delay"):
+        if key in plans:
+            out[key] = float(np.mean(plans[key]))
     if "dataset_roughness" in plans:
         out["dataset_roughness"] = float(plans["dataset_roughness"])
-    if executed:
-        out["executed_success_rate"] = float(plan_lib.executed_success(plans).mean())
+    if executed:   # kept in the plans dict too, so plans.npz carries the per-plan result
+        ex = plan_lib.execute_plans(plans)
+        if isinstance(plans, dict):
+            plans.update(ex)
+        out["executed_success_rate"] = float(ex["executed_success"].mean())
+        out["executed_grasp_rate"] = float(ex["executed_grasped"].mean())
     return out
 
 
@@ -141,6 +157,7 @@ class KukaTask(Task):
     key_dims = tuple(range(7))
     lower_positions_only = True
     single_level_extra = True  # Diffuser/EDMP also diffuse the contact flag
+    single_level_cond = True   # ... and see the task vector upper_cond (docs/kuka.md)
 
     def __init__(self, cfg: DictConfig):
         super().__init__(cfg)
@@ -162,7 +179,6 @@ class KukaTask(Task):
         self.demo_cfg = DemoConfig(
             horizon=self.horizon, n_blocks=self.n_blocks, n_bins=self.n_bins, dt=self.dt,
             **{k: tuple(v) if isinstance(v, list) else v for k, v in gen.items() if k in known})
-        self.steps = bin_steps(self.horizon, self.n_bins)
 
     # ---- data ------------------------------------------------------------------------
     def _command(self, data_dir: Path) -> str:
@@ -196,12 +212,64 @@ class KukaTask(Task):
 
     def perturb_keys(self, batch: dict[str, torch.Tensor], generator: torch.Generator,
                      calibration: dict[str, Any] | None = None) -> dict[str, torch.Tensor]:
-        """The configured timing and value perturbation (KUKA has no calibration yet)."""
-        p = self.cfg.perturb
+        """Alg. 2's (dC, dY): bin shifts drawn from the upper level's measured bin errors
+        and dY with its σ (``calibration["shift_probs"]``, ``["value_std"]``), or without
+        a calibration the config's ``perturb`` (shift_prob, max_shift, value_std)."""
+        if calibration is not None:
+            probs, std = calibration["shift_probs"], calibration["value_std"]
+        else:
+            p = self.cfg.perturb
+            probs = uniform_shifts(float(p.shift_prob), int(p.max_shift))
+            std = float(p.value_std)
         times, values = perturb_timing_and_values(
             batch["key_times"], batch["key_values"], generator, self.horizon, self.n_bins,
-            float(p.shift_prob), int(p.max_shift), float(p.value_std))
+            probs, std)
         return {**batch, "key_times": times, "key_values": values}
+
+    def snap(self, flags: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:func:`keys.snap_flags` with this task's bins, default bins and threshold."""
+        ks = self.cfg.key_states
+        return snap_flags(flags, self.horizon, self.n_bins, tuple(ks.default_bins),
+                          float(ks.flag_threshold))
+
+    def upper_report(self, samples: np.ndarray, items: dict[str, np.ndarray]
+                     ) -> tuple[dict[str, float], dict[str, Any]]:
+        """The flag upper level on held-out demos, through the same snapping as at test
+        time: mean |Δt| of grasp and release against the demo's (steps), the share of
+        samples in the right bin, the fallback rate and the per-step flag error.
+
+        Calibration: the upper level predicts timings only; Y (the IK configurations)
+        is computed from the scene by the function the demos used, so its value error is
+        zero and K_y of grasp and release is the floor ``key_states.min_var`` (dY's σ its
+        square root).  The timing error becomes dC: ``shift_probs`` (2, 2m + 1), the
+        measured distribution of bin errors s ∈ [−m, m] for grasp and release."""
+        n, k = samples.shape[:2]
+        flags = np.asarray(samples).reshape(n * k, self.horizon)
+        tg, tr, fallback = self.snap(flags)
+        true = np.repeat(np.asarray(items["key_times"])[:, 1:], k, axis=0)
+        pred = np.stack([tg, tr], 1)
+        err_bins = (step_bin(pred, self.horizon, self.n_bins)
+                    - step_bin(true, self.horizon, self.n_bins))
+        m = max(int(np.abs(err_bins).max()), 1)
+        shift_probs = np.stack([np.bincount(err_bins[:, j] + m, minlength=2 * m + 1)
+                                for j in range(2)]).astype(np.float64) / len(err_bins)
+        target = np.repeat(np.asarray(items["upper_target"]).reshape(n, -1), k, axis=0)
+        metrics = {"grasp_step_error": float(np.abs(pred[:, 0] - true[:, 0]).mean()),
+                   "release_step_error": float(np.abs(pred[:, 1] - true[:, 1]).mean()),
+                   "grasp_bin_accuracy": float((err_bins[:, 0] == 0).mean()),
+                   "release_bin_accuracy": float((err_bins[:, 1] == 0).mean()),
+                   "fallback_rate": float(fallback.mean()),
+                   "flag_error": float(np.mean((flags > float(self.cfg.key_states.flag_threshold))
+                                               != (target > 0.5)))}
+        floor = float(self.cfg.key_states.min_var)
+        key_var = self.key_var.astype(np.float64).copy()
+        key_var[1:] = floor
+        calibration = {"source": "bin errors of upper-level flag samples against held-out "
+                                 "demos; K_y of the IK keys at the floor key_states.min_var",
+                       "n_windows": int(n), "samples_per_window": int(k),
+                       "key_var": key_var.tolist(), "shift_probs": shift_probs.tolist(),
+                       "value_std": np.sqrt(key_var[1:]).tolist()}
+        return metrics, calibration
 
     # ---- evaluation ------------------------------------------------------------------
     def eval_conditions(self, n: int | None = None, seed: int | None = None
@@ -209,7 +277,8 @@ class KukaTask(Task):
         """``n`` (default ``eval.n_tasks``) seeded scenes: random layout and start, targets by
         :func:`keys.select_targets`, IK grasp/release configs, tool targets.  Scenes the
         demo script could not do within the horizon (IK or timing) are redrawn, so the
-        tasks come from the same distribution as the demos."""
+        tasks come from the same distribution as the demos.  ``script_times`` (n, 2) are
+        the grasp and release steps of that script without slack (the fastest demo)."""
         n = int(self.cfg.eval.n_tasks if n is None else n)
         seed = int(self.cfg.eval.seed if seed is None else seed)
         cfg = self.demo_cfg
@@ -248,21 +317,24 @@ class KukaTask(Task):
         if err > cfg.ik_tol:
             return None
         fastest = replace(cfg, slack=(0, 0), short_segment=(cfg.short_segment[0],) * 2)
-        if script_motion(scene, rng, fastest, blocks, q0, grasp, release)[0] is None:
+        script = script_motion(scene, rng, fastest, blocks, q0, grasp, release)[0]
+        if script is None:
             return None
+        tg, tr, _ = contact_times(script.flags[None])
         g_pt, p_pt = grasp_place_points(blocks, grasp, release, cfg.grasp_gap)
         return {"upper_cond": upper_cond_vector(q0, blocks, grasp, release, q_g, q_r),
                 "q0": q0.astype(np.float32), "blocks": blocks.astype(np.float32),
                 "grasp_block": np.int64(grasp), "release_block": np.int64(release),
                 "grasp_q": q_g.astype(np.float32), "release_q": q_r.astype(np.float32),
                 "grasp_point": g_pt.astype(np.float32), "place_point": p_pt.astype(np.float32),
-                "ee0": ee0.astype(np.float32)}
+                "ee0": ee0.astype(np.float32),
+                "script_times": np.array([tg[0], tr[0]], np.int64)}
 
     def keys_from_upper(self, upper: np.ndarray, conditions: dict[str, np.ndarray]
                         ) -> dict[str, np.ndarray]:
-        """Flags (B, H) [or (B, H, 1)] → grasp/release times (first 0→1, first 1→0 after
-        it), snapped to bin steps; Y = [q0, IK grasp, IK release].  Sequences without such
-        a pair take ``key_states.default_bins`` and are marked in ``key_fallback`` (B,)."""
+        """Flags (B, H) [or (B, H, 1)] → grasp/release times by :meth:`snap` (the contact
+        phase snapped to bin steps); Y = [q0, IK grasp, IK release].  Sequences without a
+        contact phase take ``key_states.default_bins`` and are marked in ``key_fallback``."""
         upper = np.asarray(upper)
         if upper.ndim == 3 and upper.shape[-1] == 1:
             upper = upper[..., 0]
@@ -270,22 +342,24 @@ class KukaTask(Task):
         if upper.shape != (b, self.horizon):
             raise ValueError(f"upper has shape {upper.shape}; expected flags ({b}, "
                              f"{self.horizon}) matching the {b} conditions")
-        tg, tr, found = contact_times(upper, float(self.cfg.key_states.flag_threshold))
-        bg, br = snap_pair(tg, tr, found, self.horizon, self.n_bins,
-                           tuple(self.cfg.key_states.default_bins))
-        times = np.stack([np.zeros(b, np.int64), self.steps[bg], self.steps[br]], 1)
+        tg, tr, fallback = self.snap(upper)
+        times = np.stack([np.zeros(b, np.int64), tg, tr], 1)
         values = np.stack([conditions["q0"], conditions["grasp_q"], conditions["release_q"]],
                           1).astype(np.float32)
         return {"key_times": times, "key_values": values,
                 "key_var": np.broadcast_to(self.key_var, (b, 3, 7)).copy(),
-                "key_fallback": ~found}
+                "key_fallback": fallback}
 
     def make_plans(self, traj: np.ndarray, conditions: dict[str, np.ndarray],
                    extras: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """``plans.npz``: joints, flags (the planner's own: ``extras['upper']``, else
-        ``extras['key_times']``), blocks, grasp/release block, tool targets and
-        tolerances, ee path, timings, success.  Every planner predicts its flags (the
-        single-level ones as an extra channel), so all are scored the same way."""
+        """``plans.npz``: joints, flags, raw_flags, blocks, grasp/release block, tool
+        targets and tolerances, ee path, timings, success.  Every planner predicts its
+        flags (``extras['upper']``: the upper level's, or the single-level ones' extra
+        channel; else ``extras['key_times']``).  ``raw_flags`` are those thresholded;
+        ``flags`` are the same flags through :meth:`snap`, the path that gives
+        hierarchical planners their key times, so every method is scored on snapped flags
+        (``success_rate``) and on raw ones (``success_rate_raw``).  ``grasp_delay`` /
+        ``release_delay``: snapped steps minus the conditions' ``script_times``."""
         traj = np.asarray(traj, dtype=np.float32)
         b = len(conditions["q0"])
         if traj.shape != (b, self.horizon, 7):
@@ -293,17 +367,24 @@ class KukaTask(Task):
                              "joint positions (rad) for the evaluation conditions")
         gtol, ptol = float(self.cfg.eval.grasp_tol), float(self.cfg.eval.place_tol)
         g_pt, p_pt = np.asarray(conditions["grasp_point"]), np.asarray(conditions["place_point"])
+        extra: dict[str, np.ndarray] = {}
         if "upper" in extras:
             up = np.asarray(extras["upper"]).reshape(b, self.horizon)
-            flags = (up > float(self.cfg.key_states.flag_threshold)).astype(np.float32)
+            raw = (up > float(self.cfg.key_states.flag_threshold)).astype(np.float32)
+            tg, tr, fallback = self.snap(up)
+            extra = {"raw_flags": raw, "key_fallback": fallback}
             source = "upper"
         elif "key_times" in extras:
             kt = np.asarray(extras["key_times"])
-            flags = plan_lib.flags_from_times(kt[:, 1], kt[:, 2], self.horizon)
+            tg, tr = kt[:, 1], kt[:, 2]
             source = "key_times"
         else:
             raise ValueError("KUKA plans need contact flags: pass extras['upper'] (predicted "
                              "flags, (B, H)) or extras['key_times'] (B, 3).")
+        flags = plan_lib.flags_from_times(tg, tr, self.horizon)
+        if "script_times" in conditions:
+            st = np.asarray(conditions["script_times"])
+            extra.update(grasp_delay=tg - st[:, 0], release_delay=tr - st[:, 1])
         ev = plan_lib.evaluate(traj, flags, g_pt, p_pt, gtol, ptol)
         plans = {"joints": traj, "flags": flags,
                  "blocks": np.asarray(conditions["blocks"], np.float32),
@@ -311,19 +392,19 @@ class KukaTask(Task):
                  "release_block": np.asarray(conditions["release_block"]),
                  "grasp_point": g_pt, "place_point": p_pt, "q0": np.asarray(conditions["q0"]),
                  "grasp_tol": np.float32(gtol), "place_tol": np.float32(ptol),
+                 "grasp_gap": np.float32(self.demo_cfg.grasp_gap),
                  "dt": np.float32(self.dt), "substeps": np.int64(self.demo_cfg.substeps),
                  "settle_steps": np.int64(self.demo_cfg.settle_steps),
-                 "flag_source": np.array(source), **ev}
-        for key in ("key_times", "key_fallback", "upper"):
+                 "flag_source": np.array(source), **ev, **extra}
+        for key in ("key_times", "key_fallback", "upper", "prior_mean"):
             if key in extras:
                 plans[key] = np.asarray(extras[key])
         return plans
 
-    def score(self, plans: dict[str, np.ndarray], closed_loop: bool | None = None
+    def score(self, plans: dict[str, np.ndarray], closed_loop: bool = False
               ) -> dict[str, float]:
-        """``closed_loop``: also replay the plans in pybullet (executed success)."""
-        if closed_loop is None:
-            closed_loop = bool(self.cfg.eval.get("executed", False))
+        """``closed_loop``: also replay the plans in pybullet (executed success; the
+        final evaluations of the cpu and paper scales)."""
         return score(plans, executed=closed_loop)
 
     def cost(self, traj: torch.Tensor, conditions: dict[str, torch.Tensor]) -> torch.Tensor:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hdiff.tasks.kuka.keys import bin_steps, select_targets
-from hdiff.tasks.kuka.scene import BLOCK_SIZE, Scene, is_on_top, rest_pose
+from hdiff.tasks.kuka.scene import BLOCK_SIZE, Scene, grasp_point, is_on_top, rest_pose
 
 
 @dataclass(frozen=True)
@@ -38,6 +38,7 @@ class DemoConfig:
     q0_halfwidth: tuple[float, ...] = (2.5, 0.5, 0.8, 0.6, 1.0, 0.6, 1.5)
     q0_min_height: float = 0.25
     grasp_gap: float = 0.01
+    attach_tol: float = 0.025
     approach_height: tuple[float, float] = (0.06, 0.12)
     lift_height: tuple[float, float] = (0.12, 0.2)
     short_segment: tuple[int, int] = (6, 10)
@@ -112,8 +113,8 @@ def grasp_place_points(blocks: np.ndarray, grasp: int, release: int, gap: float
                        ) -> tuple[np.ndarray, np.ndarray]:
     """Tool targets: ``gap`` above the grasped block's top face, and where the tool is when
     the held block hovers ``gap`` above the release block's top face (one block higher)."""
-    up = np.array([0.0, 0.0, BLOCK_SIZE / 2 + gap])
-    return blocks[grasp, :3] + up, blocks[release, :3] + up + np.array([0.0, 0.0, BLOCK_SIZE])
+    return (grasp_point(blocks[grasp], gap),
+            grasp_point(blocks[release], gap) + np.array([0.0, 0.0, BLOCK_SIZE]))
 
 
 def key_configs(scene: Scene, blocks: np.ndarray, grasp: int, release: int, gap: float
@@ -202,7 +203,8 @@ def make_demo(scene: Scene, rng: np.random.Generator, cfg: DemoConfig) -> tuple[
     script, reason = script_motion(scene, rng, cfg, blocks, q0, grasp, release)
     if script is None:
         return None, reason
-    res = scene.execute(script.joints, script.flags, grasp, blocks)
+    res = scene.execute(script.joints, script.flags, grasp, blocks, cfg.attach_tol,
+                        cfg.grasp_gap)
     final = res.final_poses
     others = [i for i in range(cfg.n_blocks) if i != grasp]
     moved = np.linalg.norm(final[others, :3] - blocks[others, :3], axis=-1).max()

@@ -48,6 +48,39 @@ def contact_times(flags: np.ndarray, threshold: float = 0.5
     return grasp, release, found
 
 
+def contact_interval(flags: np.ndarray, threshold: float = 0.5
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Start and end (exclusive) of the longest run of flags (B, H) above ``threshold``
+    that ends before the horizon: the contact phase, robust to short blips before or
+    after it.  Returns (grasp (B,), release (B,), found (B,)); -1 where no run ends
+    inside the horizon.  On a single clean run this equals :func:`contact_times`."""
+    f = np.asarray(flags) > threshold
+    n, horizon = f.shape
+    grasp = np.full(n, -1, dtype=np.int64)
+    release = np.full(n, -1, dtype=np.int64)
+    pad = np.zeros((n, 1), dtype=bool)
+    edges = np.diff(np.concatenate([pad, f, pad], 1).astype(np.int8), axis=1)
+    for i in range(n):
+        starts, ends = np.flatnonzero(edges[i] == 1), np.flatnonzero(edges[i] == -1)
+        inside = ends < horizon
+        if inside.any():
+            k = int(np.argmax(np.where(inside, ends - starts, -1)))
+            grasp[i], release[i] = starts[k], ends[k]
+    return grasp, release, grasp >= 0
+
+
+def snap_flags(flags: np.ndarray, horizon: int, n_bins: int, default_bins: tuple[int, int],
+               threshold: float = 0.5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The one flag-to-timing path of every method: the contact phase
+    (:func:`contact_interval`) snapped to bin steps (:func:`snap_pair`).  Returns grasp
+    and release steps (B,), (B,) and ``fallback`` (B,): no contact phase was found and
+    ``default_bins`` were used."""
+    tg, tr, found = contact_interval(flags, threshold)
+    bg, br = snap_pair(tg, tr, found, horizon, n_bins, default_bins)
+    steps = bin_steps(horizon, n_bins)
+    return steps[bg], steps[br], ~found
+
+
 def snap_pair(grasp: np.ndarray, release: np.ndarray, found: np.ndarray, horizon: int,
               n_bins: int, default_bins: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     """Grasp/release bins (B,), (B,) with grasp < release: each time goes to its bin;
@@ -89,29 +122,42 @@ def select_targets(blocks: np.ndarray, ee0: np.ndarray, held: int | None = None,
                      "release target); use a layout with at least two free blocks")
 
 
+def uniform_shifts(shift_prob: float, max_shift: int) -> np.ndarray:
+    """Bin-shift distribution (2, 2·max_shift + 1) over shifts −max_shift..max_shift for
+    grasp and release: no shift with probability 1 − ``shift_prob``, else a uniform
+    non-zero shift (the config's fixed dC)."""
+    probs = np.full(2 * max_shift + 1, shift_prob / max(2 * max_shift, 1))
+    probs[max_shift] = 1.0 - shift_prob if max_shift else 1.0
+    return np.stack([probs, probs])
+
+
 def perturb_timing_and_values(key_times: torch.Tensor, key_values: torch.Tensor,
                               generator: torch.Generator, horizon: int, n_bins: int,
-                              shift_prob: float, max_shift: int, value_std: float
+                              shift_probs: np.ndarray, value_std: float | np.ndarray
                               ) -> tuple[torch.Tensor, torch.Tensor]:
     """Alg. 2's (dC, dY) for keys [initial, grasp, release] (B, 3) / (B, 3, 7).
 
-    dC: each of grasp and release moves, with probability ``shift_prob``, by a uniform
-    non-zero whole number of bins in [-max_shift, max_shift], clamped to the horizon;
-    samples whose shifted pair would break grasp bin < release bin keep their
-    timings.  dY: N(0, value_std²) on the grasp and release joint values (never on the
-    initial state, which inpainting fixes)."""
+    dC: grasp and release each move by a whole number of bins s ∈ [−m, m] drawn from
+    ``shift_probs`` (2, 2m + 1) (row 0 grasp, row 1 release; the upper level's measured
+    bin errors, or :func:`uniform_shifts`), clamped to the horizon; samples whose shifted
+    pair would break grasp bin < release bin keep their timings.  dY: N(0, σ²) on the
+    grasp and release joint values with σ = ``value_std`` (scalar or (2, 7)), never on the
+    initial state, which inpainting fixes."""
     b = key_times.shape[0]
-    steps = torch.as_tensor(bin_steps(horizon, n_bins), device=key_times.device)
+    dev = key_times.device
+    probs = torch.as_tensor(np.asarray(shift_probs), dtype=torch.float64)
+    m = (probs.shape[1] - 1) // 2
+    steps = torch.as_tensor(bin_steps(horizon, n_bins), device=dev)
     bins = torch.clamp(key_times[:, 1:] * n_bins // horizon, 0, n_bins - 1)
-    mag = torch.randint(1, max_shift + 1, (b, 2), generator=generator).to(key_times.device)
-    sign = torch.where(torch.rand(b, 2, generator=generator) < 0.5, -1, 1).to(key_times.device)
-    do = (torch.rand(b, 2, generator=generator) < shift_prob).to(key_times.device)
-    new = torch.clamp(bins + do * sign * mag, 0, n_bins - 1)
+    shift = torch.stack([torch.multinomial(probs[k], b, replacement=True, generator=generator)
+                         for k in range(2)], 1).to(dev) - m
+    new = torch.clamp(bins + shift, 0, n_bins - 1)
     ok = new[:, 0] < new[:, 1]
     new = torch.where(ok[:, None], new, bins)
     times = key_times.clone()
     times[:, 1:] = torch.where(ok[:, None], steps[new], key_times[:, 1:])
     noise = torch.randn(key_values[:, 1:].shape, generator=generator, dtype=key_values.dtype)
+    std = torch.as_tensor(np.asarray(value_std), dtype=key_values.dtype)
     values = key_values.clone()
-    values[:, 1:] = values[:, 1:] + value_std * noise.to(key_values.device)
+    values[:, 1:] = values[:, 1:] + (std * noise).to(key_values.device)
     return times, values

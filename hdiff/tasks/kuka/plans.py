@@ -20,6 +20,7 @@ from hdiff.tasks.kuka.scene import Scene, is_on_top
 #: defaults of ``eval`` in conf/task/kuka_stack.yaml (used when a plans dict lacks them)
 GRASP_TOL = 0.025
 PLACE_TOL = 0.025
+GRASP_GAP = 0.01
 
 
 def roughness(joints: np.ndarray) -> float:
@@ -78,20 +79,26 @@ def evaluate(joints: np.ndarray, flags: np.ndarray, grasp_point: np.ndarray,
             "grasp_dist": d_g.astype(np.float32), "place_dist": d_p.astype(np.float32)}
 
 
-def executed_success(plans: dict[str, np.ndarray]) -> np.ndarray:
-    """Run each plan in pybullet (position control, flag-driven attachment of its grasp
-    block, then settling; ``dt``, ``substeps``, ``settle_steps`` in ``plans`` set the physics) and
-    report (B,) whether the grasp block ends on the release block."""
+def execute_plans(plans: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Run each plan in pybullet (:meth:`Scene.execute`: position control, attachment of
+    its grasp block when the flag rises within ``grasp_tol`` of the block's grasp point,
+    then settling; ``dt``, ``substeps``, ``settle_steps`` in ``plans`` set the physics).
+    Returns (B,) bool arrays ``executed_grasped`` (the block was attached) and
+    ``executed_success`` (the grasp block ends on the release block)."""
     blocks = np.asarray(plans["blocks"], np.float64)
     scene = Scene(float(plans.get("dt", 0.05)), int(plans.get("substeps", 8)),
                   int(plans.get("settle_steps", 60)))
+    tol = float(plans.get("grasp_tol", GRASP_TOL))
+    gap = float(plans.get("grasp_gap", GRASP_GAP))
     try:
-        out = np.zeros(len(blocks), dtype=bool)
+        grasped = np.zeros(len(blocks), dtype=bool)
+        success = np.zeros(len(blocks), dtype=bool)
         for i in range(len(blocks)):
-            res = scene.execute(np.asarray(plans["joints"][i], np.float64), plans["flags"][i],
-                                int(plans["grasp_block"][i]), blocks[i])
             g, r = int(plans["grasp_block"][i]), int(plans["release_block"][i])
-            out[i] = bool(is_on_top(res.final_poses[g], res.final_poses[r]))
-        return out
+            res = scene.execute(np.asarray(plans["joints"][i], np.float64), plans["flags"][i],
+                                g, blocks[i], tol, gap)
+            grasped[i] = res.grasped
+            success[i] = bool(is_on_top(res.final_poses[g], res.final_poses[r]))
+        return {"executed_grasped": grasped, "executed_success": success}
     finally:
         scene.close()

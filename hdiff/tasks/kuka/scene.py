@@ -1,8 +1,10 @@
 """The pybullet stacking scene: plane, iiwa, 4 small cubes; IK, collision and replay.
 
 Block poses are 7-vectors ``(x, y, z, qx, qy, qz, qw)`` (pybullet's xyzw quaternion).
-A block is *held* while its contact flag is 1: a fixed constraint then ties it to the
-end-effector link with the relative pose it had when the flag rose.
+A block is *held* while its contact flag is 1, provided the tool was within the grasp
+tolerance of the block's grasp point when the flag rose: a fixed constraint then ties it
+to the end-effector link with the relative pose it had at that moment.  A flag that rises
+away from the block grasps nothing.
 """
 
 from __future__ import annotations
@@ -39,13 +41,21 @@ def is_on_top(a: np.ndarray, b: np.ndarray, xy_tol: float = 0.02, z_tol: float =
     return (dxy < xy_tol) & (np.abs(dz) < z_tol)
 
 
+def grasp_point(block: np.ndarray, gap: float, size: float = BLOCK_SIZE) -> np.ndarray:
+    """Where the tool grasps a block (pose or position, first 3 entries xyz): ``gap``
+    above the centre of its top face (a cube: half an edge above its centre)."""
+    return np.asarray(block[:3], float) + np.array([0.0, 0.0, size / 2 + gap])
+
+
 @dataclass
 class ReplayResult:
-    """Block poses per step (H, nb, 7), after settling (nb, 7), and the executed joints."""
+    """Block poses per step (H, nb, 7), after settling (nb, 7), the executed joints, and
+    whether the block was attached when its flag rose (``grasped``)."""
 
     block_poses: np.ndarray
     final_poses: np.ndarray
     joints: np.ndarray
+    grasped: bool
 
 
 class Scene:
@@ -120,13 +130,17 @@ class Scene:
 
     # ---- grasping --------------------------------------------------------------------
     def attach(self, block: int) -> None:
-        """Fix ``block`` to the end-effector link at their current relative pose."""
+        """Fix ``block`` to the end-effector link at their current relative pose.
+
+        pybullet places a constraint's parent frame relative to the link's centre-of-mass
+        frame (``getLinkState``'s first pose), not its URDF frame; for link 7 these differ
+        by 2 cm along z, so the relative pose is taken from the COM frame."""
         self.detach()
         cid = self.client
         st = p.getLinkState(self.robot, EE_LINK, computeForwardKinematics=True,
                             physicsClientId=cid)
         bpos, born = p.getBasePositionAndOrientation(self.blocks[block], physicsClientId=cid)
-        inv_pos, inv_orn = p.invertTransform(st[4], st[5])
+        inv_pos, inv_orn = p.invertTransform(st[0], st[1])
         rel_pos, rel_orn = p.multiplyTransforms(inv_pos, inv_orn, bpos, born)
         self._constraint = p.createConstraint(
             self.robot, EE_LINK, self.blocks[block], -1, p.JOINT_FIXED, [0, 0, 0],
@@ -169,16 +183,19 @@ class Scene:
 
     # ---- replay ----------------------------------------------------------------------
     def execute(self, joints: np.ndarray, flags: np.ndarray, grasp_block: int,
-                blocks: np.ndarray) -> ReplayResult:
+                blocks: np.ndarray, grasp_tol: float, grasp_gap: float) -> ReplayResult:
         """Run a plan: joints (H, 7) under position control, ``flags`` (H,) of
-        ``grasp_block`` attaching it while 1.  Step t drives to joints[t] for ``substeps``
-        physics steps, then applies flags[t]; after the last step the world settles."""
+        ``grasp_block``.  Step t drives to joints[t] for ``substeps`` physics steps, then
+        applies flags[t]: when the flag rises with the tool within ``grasp_tol`` of the
+        block's :func:`grasp_point` (``grasp_gap`` above its top face), the block is
+        attached until the flag falls; a rise farther away grasps nothing.  After the last
+        step the world settles."""
         cid = self.client
         self.reset(joints[0], blocks)
         horizon = len(joints)
         poses = np.empty((horizon, len(self.blocks), 7))
         executed = np.empty((horizon, 7))
-        held = False
+        want_prev = held = grasped = False
         for t in range(horizon):
             p.setJointMotorControlArray(self.robot, range(7), p.POSITION_CONTROL,
                                         targetPositions=joints[t].tolist(),
@@ -186,14 +203,19 @@ class Scene:
             for _ in range(self.substeps if t > 0 else 1):
                 p.stepSimulation(physicsClientId=cid)
             want = bool(flags[t] > 0.5)
-            if want and not held:
-                self.attach(grasp_block)
+            if want and not want_prev:
+                block = self.block_poses()[grasp_block]
+                dist = np.linalg.norm(self.ee_pose()[0] - grasp_point(block, grasp_gap))
+                if dist < grasp_tol:
+                    self.attach(grasp_block)
+                    held = grasped = True
             elif held and not want:
                 self.detach()
-            held = want
+                held = False
+            want_prev = want
             poses[t] = self.block_poses()
             executed[t] = self.joints()
         self.detach()
         for _ in range(self.settle_steps):
             p.stepSimulation(physicsClientId=cid)
-        return ReplayResult(poses, self.block_poses(), executed)
+        return ReplayResult(poses, self.block_poses(), executed, grasped)

@@ -52,7 +52,8 @@ def test_demos_stack_and_replay_stacks_again(data_dir, scene):
         g, r = a["grasp_block"][i], a["release_block"][i]
         assert is_on_top(a["final_poses"][i, g], a["final_poses"][i, r])
         res = scene.execute(a["joints"][i].astype(np.float64), a["flags"][i, :, g], g,
-                            a["block_poses"][i, 0].astype(np.float64))
+                            a["block_poses"][i, 0].astype(np.float64), 0.025, 0.01)
+        assert res.grasped
         assert is_on_top(res.final_poses[g], res.final_poses[r])
         # float32 storage perturbs the contact dynamics slightly, never the outcome
         np.testing.assert_allclose(res.final_poses[:, :3], a["final_poses"][i, :, :3], atol=0.01)

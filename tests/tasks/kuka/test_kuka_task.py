@@ -9,6 +9,7 @@ import torch
 
 from hdiff.tasks.kuka import KukaTask, score
 from hdiff.tasks.kuka.keys import bin_steps
+from hdiff.tasks.kuka.kinematics import link_poses
 
 
 def test_registered_task_attributes(task):
@@ -98,6 +99,13 @@ def test_keys_from_upper_snaps_and_falls_back(task, conditions):
     default = list(task.cfg.key_states.default_bins)
     np.testing.assert_array_equal(k["key_times"][1, 1:], steps[default])
     np.testing.assert_array_equal(k["key_times"][2, 1:], steps[[3, 4]])
+    # plans take the same path: their flags are 1 exactly between the snapped key times
+    plans = task.make_plans(np.zeros((4, 128, 7), np.float32), conditions, {"upper": flags})
+    for i in range(4):
+        np.testing.assert_array_equal(np.flatnonzero(plans["flags"][i]),
+                                      np.arange(k["key_times"][i, 1], k["key_times"][i, 2]))
+    np.testing.assert_array_equal(plans["key_fallback"], k["key_fallback"])
+    np.testing.assert_array_equal(plans["raw_flags"][0], flags[0] > 0.5)
     np.testing.assert_array_equal(k["key_fallback"], [False, True, False, True])
     np.testing.assert_array_equal(k["key_values"][:, 1], conditions["grasp_q"])
     assert k["key_var"].shape == (4, 3, 7)
@@ -159,3 +167,50 @@ def test_bad_inputs_raise(task, conditions, correct_plans):
         score({"joints": correct_plans["joints"]})
     with pytest.raises(ValueError, match="n_demos"):
         task.generate_dataset("unused", 0, {"n_demos": -1})
+
+
+def _interpolated(plans):
+    """The correct plans with the carry phase replaced by a straight joint-space line
+    from the grasp to the release configuration (what a GP mean through the keys does)."""
+    joints = plans["joints"].copy()
+    for i in range(len(joints)):
+        tg, tr = plans["grasp_t"][i], plans["release_t"][i]
+        a = np.linspace(0.0, 1.0, tr - tg + 1)[:, None]
+        joints[i, tg:tr + 1] = joints[i, tg] * (1 - a) + joints[i, tr] * a
+    return joints
+
+
+def test_replay_fails_drags_and_far_grasps_and_passes_the_oracle(task, conditions,
+                                                                correct_plans):
+    assert score(dict(correct_plans), executed=True)["executed_success_rate"] == 1.0
+    # dragging the held block through the release block: geometric yes, executed no
+    drag = task.make_plans(_interpolated(correct_plans), conditions,
+                           {"upper": correct_plans["flags"]})
+    m = score(drag, executed=True)
+    assert m["success_rate"] == 1.0 and m["executed_success_rate"] == 0.0
+    assert m["executed_grasp_rate"] == 1.0
+    # the flag rises 5 steps before the tool reaches the block: nothing is grasped
+    early = np.zeros_like(correct_plans["flags"])
+    times = zip(correct_plans["grasp_t"], correct_plans["release_t"], strict=True)
+    for i, (tg, tr) in enumerate(times):
+        early[i, tg - 5:tr] = 1.0
+    plans = {**correct_plans, "flags": early}
+    m = score(plans, executed=True)
+    assert m["executed_grasp_rate"] == 0.0 and m["executed_success_rate"] == 0.0
+
+
+def test_carried_block_keeps_its_grasp_offset_in_the_link_frame(scene, conditions,
+                                                                correct_plans):
+    for i in range(len(correct_plans["joints"])):
+        g = int(conditions["grasp_block"][i])
+        tg, tr = correct_plans["grasp_t"][i], correct_plans["release_t"][i]
+        res = scene.execute(correct_plans["joints"][i].astype(np.float64),
+                            correct_plans["flags"][i], g,
+                            conditions["blocks"][i].astype(np.float64), 0.025, 0.01)
+        link = link_poses(torch.as_tensor(res.joints))[:, -1].numpy()   # (H, 4, 4)
+        rel = np.einsum("tji,tj->ti", link[:, :3, :3],
+                        res.block_poses[:, g, :3] - link[:, :3, 3])
+        drift = np.linalg.norm(rel[tg:tr] - rel[tg], axis=-1)
+        # the first step after the grasp lifts the block off the table while the lagging
+        # arm still presses down (measured up to 2.04 mm); after that it rides rigidly
+        assert res.grasped and drift[1] < 0.003 and drift[2:].max() < 0.002, (i, drift)
