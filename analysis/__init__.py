@@ -16,6 +16,7 @@ from analysis.report import PARTS, Report, build_report, log_to_parent
 from analysis.runs import Job, RunSet, jobs_from_runs, load_runs, metric_history, search_runs
 from analysis.stats import Estimate, success_estimate, t_interval, wilson_interval
 from analysis.table_closed_loop import closed_loop_table
+from analysis.table_executed import executed_table
 from analysis.table_success import success_table
 from analysis.table_velocity import per_plan_velocity_mae, velocity_table
 from analysis.tables import Table
@@ -32,6 +33,7 @@ __all__ = [
     "build_report",
     "closed_loop_table",
     "collect_curves",
+    "executed_table",
     "denoising_figure",
     "jobs_from_runs",
     "kuka_samples_figure",

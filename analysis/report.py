@@ -1,7 +1,8 @@
 """Write the tables and figures of a run set to a folder, and log them to the sweep's parent.
 
 Outputs (in ``out_dir``): ``table1``, ``diagnostics``, ``closed_loop`` (Maze2D runs
-evaluated in closed loop), ``table2``, ``ablations`` and ``missing`` as ``.md`` and ``.tex``;
+evaluated in closed loop), ``executed`` (KUKA: geometric and executed success),
+``table2``, ``ablations`` and ``missing`` as ``.md`` and ``.tex``;
 ``runs.csv`` (one row per finished job, :mod:`analysis.export`), and with ``plans_dir``
 every job's ``plans.npz``;
 ``training_efficiency.png/.pdf`` with the plotted numbers in ``training_efficiency.csv``;
@@ -35,6 +36,7 @@ from analysis.qualitative import (
 from analysis.runs import Job, RunSet, describe_runs, seed_key
 from analysis.table_closed_loop import closed_loop_table, has_closed_loop
 from analysis.table_diagnostics import diagnostics_table
+from analysis.table_executed import executed_table, has_executed
 from analysis.table_success import success_table
 from analysis.table_velocity import per_plan_velocity_mae, velocity_table
 from analysis.tables import Table
@@ -166,6 +168,8 @@ def build_report(runs: RunSet, out_dir: str | Path, what: Sequence[str] = PARTS,
             _table(report, diagnostics_table(runs))
             if has_closed_loop(runs):
                 _table(report, closed_loop_table(runs))
+            if has_executed(runs):
+                _table(report, executed_table(runs))
         if "table2" in parts:
             if any(task_family(t) == "maze2d" for t in runs.tasks):
                 _table(report, velocity_table(runs, _velocity_per_plan(runs, cache, report)))
@@ -197,7 +201,7 @@ def write_index(runs: RunSet, report: Report) -> Path:
              f"{counts['missing']} missing).", ""]
     if runs.parent_run_id:
         lines += [f"Sweep parent run: `{runs.parent_run_id}`.", ""]
-    for name in ("table1", "diagnostics", "closed_loop", "table2", "ablations"):
+    for name in ("table1", "diagnostics", "closed_loop", "executed", "table2", "ablations"):
         if name in report.tables:
             lines += [report.tables[name].to_markdown(), ""]
     if report.figures:

@@ -3,6 +3,8 @@ defaults:
   - task: maze2d_umaze
   - method: hgpmp
   - experiment: cpu
+  - optional method_task: ${method}_${task}   # conf/method_task: a method's per-task settings
+  - optional experiment_task: ${experiment}_${task}   # conf/experiment_task: a scale's per-task settings
   - ablation: none          # conf/ablation/*: one-factor variations of hgpmp
   - planner: ancestral      # conf/planner: planner.sample_steps=8 for few-step DDIM
   - hydra: quiet

@@ -1,7 +1,7 @@
 # Hierarchical GPMP (ours): lower level under N(xi, K) from the GP posterior given the keys.
 kind: hgpmp
 prediction: x0        # x0 of the residual τ0 − ξ (see residual); eps is available too
-residual: true        # the denoiser predicts τ0 − ξ: it refines the GP posterior mean
+residual: data        # τ0 − ξ (data) or its key-projected form (projected, KUKA): refines ξ; false: τ0
 inpaint: false         # start/goal enter as tight soft observations of the prior
 perturb: true          # (dC, dY) perturbation of the training keys (Alg. 2)
 key_cond: true         # ablation: false drops the key features from the denoiser

@@ -15,7 +15,10 @@ key_states:
   # bins used when predicted flags hold no grasp/release pair (the data's modal bins)
   default_bins: [2, 7]
   flag_threshold: 0.5
-perturb:            # Alg. 2 (dC, dY) without a calibration (ablation=fixed_ky)
+perturb:            # Alg. 2 (dC, dY)
+  timing: none      # with a calibration: none, or calibrated (dC from the upper level's bin
+                    # errors); none because flags follow the key times (docs/kuka.md)
+  # without a calibration (ablation=fixed_ky):
   shift_prob: 0.3   # per key (grasp, release): probability of a timing shift
   max_shift: 1      # whole bins
   value_std: 0.02   # rad, Gaussian noise on grasp/release joint values

@@ -118,8 +118,8 @@ class LowerPlanner(DiffusionModule):
                                               device=self.device))
 
     def residual_output(self) -> bool:
-        """Whether the denoiser's output is added to :meth:`residual_base`; its output
-        layer then starts at zero, so the untrained planner plans the base (ξ)."""
+        """Whether :meth:`output_map` adds the denoiser's output to a base (ξ); its
+        output layer then starts at zero, so the untrained planner plans the base."""
         return False
 
     def output_channels(self, d: int) -> int:
@@ -130,8 +130,9 @@ class LowerPlanner(DiffusionModule):
         """The corruption prior for a batch of normalised keys; ``None`` = N(0, I)."""
         return None
 
-    def residual_base(self, prior) -> torch.Tensor | None:
-        """What the denoiser's x0 output is relative to (hgpmp: the prior mean ξ)."""
+    def output_map(self, prior, keys):
+        """``f(out)``: the denoiser's estimate (τ̂0 or ε̂) from its raw output for this
+        batch's prior and keys (hgpmp: ξ + residual), or None for the output itself."""
         return None
 
     def make_guide(self, conditions: dict[str, torch.Tensor]):
@@ -210,9 +211,9 @@ class LowerPlanner(DiffusionModule):
             x_i = inpaint(x_i)
         out = self.denoiser(x_i, i, keys if self.uses_key_features() else None,
                             self.task_vector(batch["upper_cond"]))
-        base = self.residual_base(prior)
-        if base is not None:
-            out = out + base.to(out)
+        compose = self.output_map(prior, keys)
+        if compose is not None:
+            out = compose(out)
         if inpaint is not None and self.diffusion.prediction == "x0":
             out = inpaint(out)
         loss = self.diffusion.loss(out, x0, i, prior, noise=noise).mean()
@@ -267,12 +268,11 @@ class LowerPlanner(DiffusionModule):
         net = self.ema.module
         feats = keys if self.uses_key_features() else None
         task_vec = self.task_vector(conditions["upper_cond"])
-        base = self.residual_base(prior)
-        base = None if base is None else base.to(dtype=torch.float32, device=dev)
+        compose = self.output_map(prior, keys)
 
         def denoise(x, i):
             out = net(x, i, feats, task_vec)
-            return out if base is None else out + base
+            return out if compose is None else compose(out)
 
         out = self.diffusion.p_sample_loop(
             denoise, prior, n=mask.shape[0], shape=tuple(mask.shape[1:]), generator=generator,

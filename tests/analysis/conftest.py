@@ -142,6 +142,10 @@ def _build(root: Path) -> Store:
             if "hdiff.sweep.t1" not in base and base.get("hdiff.sweep") == "t1":
                 scores |= {"eval/closed_loop_success_rate": rate - 0.1,
                            "eval/normalized_score": 100 * rate}
+        if task.startswith("kuka"):
+            scores |= {"eval/success_rate_raw": rate - 0.05,
+                       "eval/executed_success_rate": rate / 2,
+                       "eval/executed_grasp_rate": 0.9}
         mlc.log_batch(ev, metrics=[Metric(k, v, 0, 0) for k, v in scores.items()
                                    if v is not None])
         if artifacts:

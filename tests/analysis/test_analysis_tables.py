@@ -10,6 +10,7 @@ from analysis.ablations import ablation_factors, ablation_table
 from analysis.missing import missing_table
 from analysis.runs import load_runs
 from analysis.table_closed_loop import closed_loop_table, has_closed_loop
+from analysis.table_executed import executed_table, has_executed
 from analysis.table_success import success_table
 from analysis.table_velocity import per_plan_velocity_mae, velocity_table
 from analysis.tables import MISSING, latex_escape
@@ -165,3 +166,17 @@ def test_closed_loop_table(t1, store):
     assert d["Closed-loop success (mean ± 95% CI)"] == "0.360 ± 0.149"
     assert d["D4RL score (mean ± 95% CI)"] == f"46.0 ± {T975[2] * 6 / math.sqrt(3):.1f}"
     assert [r[0] for r in table.rows] == ["Maze2D U-Maze"] * 2
+
+
+def test_executed_table_has_both_success_columns(t1, store):
+    assert has_executed(t1) and not has_executed(load_runs(store.uri, sweep="abl"))
+    table = executed_table(t1)
+    assert [r[0] for r in table.rows] == ["KUKA stacking"] * 2
+    d = row(table, "KUKA stacking", "Diffuser")   # seeds 0 (0.30) and 1 (0.34)
+    half = T975[1] * 0.02 * math.sqrt(2) / math.sqrt(2)
+    assert d["Geometric success (paper)"] == f"0.320 ± {half:.3f}"
+    assert d["Executed success"] == f"0.160 ± {half / 2:.3f}"
+    assert d["Geometric, raw flags"] == f"0.270 ± {half:.3f}"
+    assert d["Per seed (geometric / executed, k)"] == "s0: 30 / 15, s1: 34 / 17"
+    h = row(table, "KUKA stacking", "Hierarchical GPMP")   # one finished seed: Wilson
+    assert h["Executed success"].startswith("0.350 [") and h["Seeds done"] == "1/3"

@@ -212,13 +212,22 @@ class KukaTask(Task):
 
     def perturb_keys(self, batch: dict[str, torch.Tensor], generator: torch.Generator,
                      calibration: dict[str, Any] | None = None) -> dict[str, torch.Tensor]:
-        """Alg. 2's (dC, dY): bin shifts drawn from the upper level's measured bin errors
-        and dY with its σ (``calibration["shift_probs"]``, ``["value_std"]``), or without
-        a calibration the config's ``perturb`` (shift_prob, max_shift, value_std)."""
+        """Alg. 2's (dC, dY).  With a calibration: dY with its σ
+        (``calibration["value_std"]``) and, only when ``perturb.timing: calibrated``, dC
+        drawn from the upper level's measured bin errors (``calibration["shift_probs"]``);
+        by default (``perturb.timing: none``) no timing shift, because every method's flags
+        follow its key times, so a shifted key never meets a flag elsewhere, while a demo
+        that is not at Y at the shifted time teaches the network to miss Y (docs/kuka.md).
+        Without a calibration: the config's ``perturb`` (shift_prob, max_shift, value_std)."""
+        p = self.cfg.perturb
         if calibration is not None:
-            probs, std = calibration["shift_probs"], calibration["value_std"]
+            timing = str(p.get("timing", "none"))
+            if timing not in ("none", "calibrated"):
+                raise ValueError(f"task.perturb.timing={timing!r}; use none or calibrated")
+            probs = (calibration["shift_probs"] if timing == "calibrated"
+                     else uniform_shifts(0.0, 1))
+            std = calibration["value_std"]
         else:
-            p = self.cfg.perturb
             probs = uniform_shifts(float(p.shift_prob), int(p.max_shift))
             std = float(p.value_std)
         times, values = perturb_timing_and_values(
