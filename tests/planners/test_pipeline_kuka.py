@@ -80,3 +80,37 @@ def test_single_level_baselines_see_the_block_layout(trained):
         np.testing.assert_array_equal(a, again)
         assert np.abs(a - b).max() > 1e-4, method
         assert not checkpoints.load(Path(trained["hgpmp"]["model"])).uses_task_vector()
+
+
+def test_projected_residual_is_the_gp_posterior_shape(workdir, trained):
+    """τ̂0 − ξ = (I − K₀Hᵀ S⁻¹ H) r, so applied to the columns of K₀ it gives the dense
+    posterior covariance of eq. (9) from the GP library; at the keys the residual vanishes."""
+    import torch
+
+    planner = checkpoints.load(Path(trained["hgpmp"]["model"]))
+    upper = trained["hgpmp"]["upper_run_id"]
+    checkpoints.attach_upper(planner, checkpoints.load(workdir / "runs" / upper / "planner.pt"))
+    assert planner.residual == "projected"
+    task = planner.task
+    cond = task.eval_conditions(1)
+    keys = task.keys_from_upper(planner.upper.sample(cond["upper_cond"]), cond)
+    nk = planner.normalize_keys(keys["key_times"], torch.as_tensor(keys["key_values"]),
+                                planner.key_variances(keys["key_var"], planner.calibration()))
+    k0 = planner._prior_cov()
+    n = k0.shape[0]
+    rep = {k: v.expand(n, *v.shape[1:]) for k, v in nk.items()}
+    prior = planner.make_prior(rep)
+    compose = planner.output_map(prior, rep)
+    cols = k0.T.reshape(n, task.horizon, 7).float()
+    xi = prior.mean.to(cols)
+    shaped = (compose(cols) - xi).double().reshape(n, n).T        # (I − P) K₀, column-wise
+    post = planner.base_prior.condition(
+        nk["times"][0].numpy(), nk["values"][:1].double().numpy(), nk["var"][0].numpy(),
+        dims=task.key_dims).positions(planner.keep).dense_covariance()
+    scale = post.abs().max()
+    assert (shaped - post).abs().max() < 1e-4 * scale
+    r = torch.randn(1, task.horizon, 7)
+    one = {k: v[:1] for k, v in nk.items()}
+    out = planner.output_map(planner.make_prior(one), one)(r) - planner.make_prior(one).mean.float()
+    at_keys = out[0, nk["times"][0]]
+    assert at_keys.abs().max() < 1e-2 * r.abs().max()
