@@ -7,18 +7,13 @@ the training run's final evaluation, so the sweep tables keep the original pair.
 
 from __future__ import annotations
 
-import hydra
 from omegaconf import DictConfig
 
-from hdiff.cli import CONF_DIR
+from hdiff.cli.app import hydra_cli
 
 
-@hydra.main(config_path=str(CONF_DIR), config_name="eval", version_base="1.3")
-def run(cfg: DictConfig) -> None:
+@hydra_cli("eval")
+def main(cfg: DictConfig) -> None:
     from hdiff.pipeline.evaluate_run import run_evaluation
 
     run_evaluation(cfg)
-
-
-def main() -> None:
-    run()

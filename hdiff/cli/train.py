@@ -2,19 +2,14 @@
 
 from __future__ import annotations
 
-import hydra
 from omegaconf import DictConfig
 
-from hdiff.cli import CONF_DIR
+from hdiff.cli.app import hydra_cli
 
 
-@hydra.main(config_path=str(CONF_DIR), config_name="train", version_base="1.3")
-def run(cfg: DictConfig) -> None:
+@hydra_cli("train")
+def main(cfg: DictConfig) -> None:
     from hdiff.pipeline.train import run_training
 
     out = run_training(cfg)
     print(f"[hdiff] training run {out['train_run_id']}, model {out['model']}")
-
-
-def main() -> None:
-    run()

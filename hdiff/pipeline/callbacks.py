@@ -1,4 +1,5 @@
-"""Training callbacks: periodic evaluation on a fixed small task set (the paper's curves)."""
+"""Training callbacks: periodic evaluation on a fixed small task set (the paper's curves),
+``last.ckpt`` for resuming, metrics logged at their own step after a resume."""
 
 from __future__ import annotations
 
@@ -38,16 +39,32 @@ class EvalCallback(L.Callback):
         self._evaluate(trainer, module)
 
 
+class StepAlignedLogging(L.Callback):
+    """Log each step's metrics at that optimiser step, also after ``resume=true``.
+
+    Lightning logs at its count of batches that stepped, and on restoring a checkpoint
+    adds one to it, assuming the save happened in ``on_train_batch_end``.  The
+    ``last.ckpt`` written on Ctrl-C is saved elsewhere, so after a resume the count ran
+    one ahead: one step never logged and every later one logged a step late.  With one
+    optimiser and no gradient accumulation that count is ``global_step`` by definition.
+    """
+
+    def on_train_batch_start(self, trainer: L.Trainer, *_args) -> None:
+        trainer.fit_loop.epoch_loop._batches_that_stepped = trainer.global_step
+
+
 class LastCheckpoint(L.Callback):
     """Keep ``<dir>/last.ckpt`` current: every ``every`` steps, on an exception (Ctrl-C
     included) and at the end.  Written to a temporary file first, so an interruption
-    while saving never destroys the previous checkpoint."""
+    while saving never destroys the previous checkpoint.  On Ctrl-C it prints where the
+    checkpoint is and ``resume_hint``, the command that continues the run."""
 
-    def __init__(self, dirpath, every: int):
+    def __init__(self, dirpath, every: int, resume_hint: str = ""):
         from pathlib import Path
 
-        self.path = Path(dirpath) / "last.ckpt"
+        self.path = Path(dirpath).resolve() / "last.ckpt"
         self.every = int(every)
+        self.resume_hint = resume_hint
 
     def _save(self, trainer: L.Trainer) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -59,8 +76,11 @@ class LastCheckpoint(L.Callback):
         if self.every > 0 and trainer.global_step % self.every == 0:
             self._save(trainer)
 
-    def on_exception(self, trainer, *_args) -> None:
+    def on_exception(self, trainer, _module, exception: BaseException) -> None:
         self._save(trainer)
+        if isinstance(exception, KeyboardInterrupt):
+            print(f"[hdiff] interrupted at step {trainer.global_step}; saved {self.path}\n"
+                  f"[hdiff] resume with: {self.resume_hint}", flush=True)
 
     def on_train_end(self, trainer, *_args) -> None:
         self._save(trainer)

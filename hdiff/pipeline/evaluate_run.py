@@ -41,7 +41,13 @@ def resolve_model(run: str, cfg: DictConfig) -> Path:
     if local.is_file():
         return local
     uri = resolve_tracking_uri(cfg.tracking_uri)
-    return download_artifact(run, "model/planner.pt", Path(cfg.runs_dir) / run, uri)
+    model = download_artifact(run, "model/planner.pt", Path(cfg.runs_dir) / run, uri)
+    try:  # its checksum, verified on load (models exported before checksums have none)
+        download_artifact(run, f"model/{checkpoints.checksum_path(model).name}",
+                          Path(cfg.runs_dir) / run, uri)
+    except FileNotFoundError:
+        pass
+    return model
 
 
 def load_with_upper(run: str, cfg: DictConfig):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import shlex
 import sys
 import warnings
 from contextlib import nullcontext
@@ -22,7 +23,7 @@ import torch
 from lightning.pytorch.callbacks import RichProgressBar
 from omegaconf import DictConfig, OmegaConf
 
-from hdiff.pipeline.callbacks import EvalCallback, LastCheckpoint
+from hdiff.pipeline.callbacks import EvalCallback, LastCheckpoint, StepAlignedLogging
 from hdiff.pipeline.config import lower_config, upper_config, validate
 from hdiff.pipeline.data import load_dataset
 from hdiff.pipeline.evaluate_run import evaluate_and_log, resolve_model
@@ -150,14 +151,16 @@ def _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir) -> dict[st
     if role == "upper":
         report_upper(module, cfg, logger.experiment, run_id)
     model = checkpoints.export(module, run_dir / "planner.pt", upper_ref)
-    log_file(logger.experiment, run_id, model, "model")
+    for path in (model, checkpoints.checksum_path(model)):
+        log_file(logger.experiment, run_id, path, "model")
     return {"run_id": run_id, "model": str(model), "reused": False}
 
 
 def _train(module, cfg, role, dataset, exp, logger, run_dir: Path, ckpt: str | None) -> None:
     """Lightning's fit with the checkpoint, evaluation and progress callbacks."""
-    callbacks: list[L.Callback] = [LastCheckpoint(run_dir / "checkpoints",
-                                                  exp["checkpoint_every"])]
+    callbacks: list[L.Callback] = [
+        LastCheckpoint(run_dir / "checkpoints", exp["checkpoint_every"], resume_command()),
+        StepAlignedLogging()]
     if role == "lower" and int(exp["eval"]["every"]) > 0:
         callbacks.append(EvalCallback(exp["eval"]["every"], exp["eval"]["n_tasks"],
                                       cfg.task.eval.seed))
@@ -174,6 +177,21 @@ def _train(module, cfg, role, dataset, exp, logger, run_dir: Path, ckpt: str | N
     with warnings.catch_warnings():  # the frozen EMA copy is in eval mode by design
         warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode")
         trainer.fit(module, train_dataloaders=_loader(dataset, exp, role), ckpt_path=ckpt)
+
+
+def resume_command() -> str:
+    """The command that continues an interrupted ``hdiff-train``: its own overrides with
+    ``resume=true`` (a sweep: its launch again, which resumes unfinished jobs)."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if not HydraConfig.initialized():
+        return "the same call with resume=true"
+    hc = HydraConfig.get()
+    if hc.mode == RunMode.MULTIRUN:
+        return "the same sweep command (its jobs run with resume=true)"
+    args = [o for o in hc.overrides.task if o.split("=")[0].lstrip("+") != "resume"]
+    return shlex.join(["hdiff-train", *args, "resume=true"])
 
 
 def join_sweep(uri: str, run, name: str) -> None:

@@ -3,10 +3,16 @@
 ``planner.pt`` = {"format", "kind" ("upper" | method), "config" (plain containers),
 "state_dict", "upper" (the upper level's reference, for KeyCond and hgpmp)}.  Lightning's
 ``last.ckpt`` beside it is only for resuming training.
+
+Beside each model file, ``planner.pt.sha256`` holds the sha256 of its bytes (the format of
+``sha256sum``; it travels with the file as an MLflow artifact); :func:`read` refuses a file
+that does not match it, since damage inside a weight tensor loads without complaint (the
+zip CRC is not checked).  Files exported before checksums existed have none and load.
 """
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 from typing import Any
 
@@ -25,8 +31,39 @@ def export(module, path: Path, upper_ref: dict[str, str] | None = None) -> Path:
                "state_dict": module.state_dict(), "upper": upper_ref}
     tmp = path.with_suffix(".tmp")
     torch.save(payload, tmp)
+    side = checksum_path(path)
+    side_tmp = side.with_suffix(".tmp")
+    side_tmp.write_text(f"{sha256_of(tmp)}  {path.name}\n")
+    side_tmp.replace(side)
     tmp.replace(path)  # never leave a half-written model file behind
     return path
+
+
+def checksum_path(path: Path) -> Path:
+    """The checksum file beside the model file ``path``."""
+    path = Path(path)
+    return path.with_name(path.name + ".sha256")
+
+
+def sha256_of(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def verify(path: Path) -> None:
+    """``ValueError`` when ``path`` differs from the checksum recorded beside it."""
+    side = checksum_path(path)
+    if not side.is_file():
+        return
+    expected = side.read_text().split()[0]
+    actual = sha256_of(path)
+    if actual != expected:
+        raise ValueError(f"{path} does not match its checksum {side} (sha256 {actual[:12]}..., "
+                         f"recorded {expected[:12]}...): the file was damaged or changed after "
+                         "export; download the run's model artifact again or retrain.")
 
 
 def read(path: Path) -> dict[str, Any]:
@@ -34,6 +71,7 @@ def read(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise FileNotFoundError(f"no model file at {path}; train one with hdiff-train or pass "
                                 "an MLflow run id.")
+    verify(path)
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # truncated or foreign file

@@ -1,0 +1,95 @@
+"""Refuse an unknown key that a ``+key=value`` / ``++key=value`` override would add.
+
+Hydra refuses an unknown ``key=value`` but adds whatever ``+`` names, so a typo such as
+``+experiment.stesp=5`` (the form Hydra's own error suggests) was silently ignored.  Every
+added key must be one of the defaults': the CLI's primary config and the union of all
+options of its config groups (so ``+experiment.diffusion_steps=8`` under
+``experiment=cpu`` is fine: ``smoke`` has it).  Beneath a node the command line deletes
+with ``~`` anything goes, which keeps replacing a whole sub-tree possible::
+
+    '~experiment.upper.net' '+experiment.upper.net={kind: key_transformer, width: 128}'
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from omegaconf import OmegaConf
+
+from hdiff.cli import CONF_DIR
+
+#: keys the code reads with a default that no config file sets
+READ_WITH_DEFAULTS = {"experiment": {"upper": {"report": {"n_windows": None,
+                                                          "samples_per_window": None}}}}
+GLOBAL_PACKAGE = "# @package _global_"
+
+
+def _union(a: dict, b: dict) -> dict:
+    out = dict(a)
+    for key, value in b.items():
+        if isinstance(out.get(key), dict) and isinstance(value, dict):
+            out[key] = _union(out[key], value)
+        elif not isinstance(out.get(key), dict):
+            out[key] = value
+    return out
+
+
+def _load(path: Path) -> dict:
+    node = OmegaConf.to_container(OmegaConf.load(path), resolve=False) or {}
+    node.pop("defaults", None)
+    return node
+
+
+def known_keys(config_name: str, conf_dir: Path = CONF_DIR) -> dict[str, Any]:
+    """The key tree of ``config_name``'s defaults, each group the union of its options."""
+    primary = OmegaConf.to_container(OmegaConf.load(conf_dir / f"{config_name}.yaml"))
+    tree = _load(conf_dir / f"{config_name}.yaml")
+    for entry in primary.get("defaults", []):
+        group = next(iter(entry)) if isinstance(entry, dict) else None
+        if group is None or group.startswith(("hydra", "override")):
+            continue
+        for option in sorted((conf_dir / group).glob("*.yaml")):
+            node = _load(option)
+            is_global = option.read_text().lstrip().startswith(GLOBAL_PACKAGE)
+            tree = _union(tree, node if is_global else {group: node})
+    return _union(tree, {k: v for k, v in READ_WITH_DEFAULTS.items() if k in tree})
+
+
+def _is_group(key: str, conf_dir: Path) -> bool:
+    return "/" in key or (conf_dir / key.replace(".", "/")).is_dir()
+
+
+def _missing(tree: dict[str, Any], parts: list[str]) -> tuple[str, str, list[str]] | None:
+    """``(deepest known node, the part it lacks, its keys)`` when ``parts`` is not in
+    ``tree``; None when it is."""
+    node = tree
+    for i, part in enumerate(parts):
+        if not isinstance(node, dict) or part not in node:
+            keys = sorted(node) if isinstance(node, dict) else []
+            return ".".join(parts[:i]) or "the config", part, keys
+        node = node[part]
+    return None
+
+
+def check_added_keys(overrides: list[str], config_name: str, conf_dir: Path = CONF_DIR
+                     ) -> None:
+    """``ValueError`` naming the first added key the defaults lack, and the valid keys."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parsed = OverridesParser.create().parse_overrides(list(overrides))
+    deleted = [ov.key_or_group for ov in parsed if ov.is_delete()]
+    tree = None
+    for ov in parsed:
+        key = ov.key_or_group
+        if not (ov.is_add() or ov.is_force_add()) or key.startswith("hydra"):
+            continue
+        if _is_group(key, conf_dir) or any(key == d or key.startswith(f"{d}.")
+                                           for d in deleted):
+            continue
+        tree = tree or known_keys(config_name, conf_dir)
+        missing = _missing(tree, key.split("."))
+        if missing is not None:
+            where, part, keys = missing
+            raise ValueError(f"unknown key {key!r} in {ov.input_line!r}: {where} has no "
+                             f"{part!r}; its keys are: {', '.join(keys) or 'none'}")
