@@ -7,6 +7,8 @@ defaults:
 
 seed: 0
 data_dir: data
+tracking_uri: null   # accepted like hdiff-train's and hdiff-eval's; datagen logs no run
+runs_dir: runs       # accepted likewise; datagen writes no model
 # task-specific size overrides; null keeps the task config's default
 n_steps: null      # Maze2D: environment steps in the stream
 n_demos: null      # KUKA: number of valid demonstrations

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hdiff.cli.noise import quiet_third_party
 from hdiff.diffusion import StructuredDiffusion
 from hdiff.gp import GPPrior
 from hdiff.gp.plot import plot_prior
@@ -86,7 +87,9 @@ def main(argv=None) -> None:
     parser.add_argument("--tasks", type=int, default=10, help="evaluation tasks")
     parser.add_argument("--gp-only", action="store_true", help="only the GP-core picture")
     args = parser.parse_args(argv)
+    args.out = args.out.resolve()
     os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+    quiet_third_party()
     gp_demo(args.out)
     if args.gp_only:
         return

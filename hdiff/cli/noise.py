@@ -5,7 +5,9 @@
   buffers (as ``hdiff-datagen`` does on purpose);
 - Lightning logs a tip about its ``litlogger`` and triggers torch's ``LeafSpec``
   deprecation, and its ``lightning`` logger has a handler of its own while also
-  propagating to the root logger that Hydra configures: every line came twice.
+  propagating to the root logger that Hydra configures: every line came twice;
+- MLflow logs a failed database statement with its traceback before it raises the error,
+  which the CLIs then report in one line (:mod:`hdiff.cli.errors`).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ ADROIT = "Adroit"
 MINARI = (r"`eval_env` is set to None", r"env_spec is None")
 LEAFSPEC = r"`isinstance\(treespec, LeafSpec\)` is deprecated"
 LITLOGGER = "litlogger"
+MLFLOW_DB_ERROR = "SQLAlchemy database error"
 
 
 def _drop_adroit_notice() -> None:
@@ -39,3 +42,5 @@ def quiet_third_party() -> None:
     logging.getLogger("lightning").propagate = False  # its own handler prints each line once
     logging.getLogger("lightning.pytorch.utilities.rank_zero").addFilter(
         lambda record: LITLOGGER not in record.getMessage())
+    logging.getLogger("mlflow.store.db.utils").addFilter(
+        lambda record: not record.getMessage().startswith(MLFLOW_DB_ERROR))

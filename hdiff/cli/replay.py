@@ -5,23 +5,29 @@
 
 A run id is looked up in the MLflow store (``--tracking-uri``, else
 ``$MLFLOW_TRACKING_URI``, else ``sqlite:///mlflow.db``) and its artifact is downloaded to
-``--dest`` (default ``<tmp>/hdiff-replay/<run id>``). The file then opens in the native
-viewer (``rerun <file> --bind 127.0.0.1``) or, with ``--web``, is served on loopback only:
-``rerun <file> --bind 127.0.0.1 --web-viewer --web-viewer-port N --port M``; open the
-printed ``http://127.0.0.1:N`` address in a browser. ``--print-only`` prints the file and
-the command instead of running it.
+``--dest`` (default ``<tmp>/hdiff-replay/<run id>``); a training run without it stands for
+its evaluation run (tag ``hdiff.eval_run``). The file must pass ``rerun rrd verify`` (a
+truncated recording is refused), then opens in the native viewer (``rerun <file> --bind
+127.0.0.1``) or, with ``--web``, is served on loopback only: ``rerun <file> --bind
+127.0.0.1 --web-viewer --web-viewer-port N --port M``; open the printed
+``http://127.0.0.1:N`` address in a browser. ``--web`` refuses to start while N or M is
+taken (an old server would show its own recording), and Ctrl-C or SIGTERM stops the
+server with it. ``--print-only`` prints the file and the command instead of running it.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import shlex
+import signal
+import socket
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
-from hdiff.tracking.recording import rerun_executable
+from hdiff.tracking.recording import rerun_executable, verify_rrd
 
 DEFAULT_ARTIFACT = "rollouts.rrd"
 WEB_PORT = 9090
@@ -83,10 +89,17 @@ def resolve_recording(
                 f"no recording at {path}; pass an existing .rrd file or an MLflow run id"
             )
         return path.resolve()
-    from hdiff.tracking.store import download_artifact
+    from hdiff.tracking.store import TAG, download_artifact, get_run
 
     folder = Path(dest) if dest is not None else Path(tempfile.gettempdir()) / "hdiff-replay"
-    return download_artifact(target, artifact, folder / target, tracking_uri)
+    try:
+        return download_artifact(target, artifact, folder / target, tracking_uri)
+    except FileNotFoundError:
+        child = get_run(target, tracking_uri).data.tags.get(f"{TAG}eval_run")
+        if child is None:
+            raise
+    print(f"run {target} is a training run: replaying its evaluation run {child}")
+    return download_artifact(child, artifact, folder / child, tracking_uri)
 
 
 def viewer_command(path: Path, web: bool, port: int, grpc_port: int) -> list[str]:
@@ -97,6 +110,50 @@ def viewer_command(path: Path, web: bool, port: int, grpc_port: int) -> list[str
     return cmd
 
 
+def check_ports_free(ports: list[int]) -> None:
+    """``ValueError`` naming the first of ``ports`` that a server holds on 127.0.0.1."""
+    for port in ports:
+        with socket.socket() as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                probe.bind(("127.0.0.1", port))
+            except OSError as err:
+                raise ValueError(
+                    f"port {port} on 127.0.0.1 is taken ({err.strerror}), maybe by an "
+                    "earlier hdiff-replay --web that still serves its own recording; stop "
+                    "it or pass --port/--grpc-port") from err
+
+
+class _Terminated(Exception):
+    pass
+
+
+def _raise_terminated(_signum, _frame) -> None:
+    raise _Terminated
+
+
+def run_viewer(cmd: list[str]) -> int:
+    """Run ``cmd`` in a session of its own and stop it (and its children) when this
+    process gets Ctrl-C or SIGTERM; the exit status: the viewer's, 130 or 143."""
+    proc = subprocess.Popen(cmd, start_new_session=True)
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        return proc.wait()
+    except KeyboardInterrupt:
+        return 130
+    except _Terminated:
+        return 143
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGTERM)
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     for name in ("port", "grpc_port"):
@@ -104,21 +161,21 @@ def main(argv: list[str] | None = None) -> int:
             _parser().error(f"--{name.replace('_', '-')} must be a port number in 0..65535")
     try:
         path = resolve_recording(args.target, args.tracking_uri, args.artifact, args.dest)
+        verify_rrd(path)
         cmd = viewer_command(path, args.web, args.port, args.grpc_port)
+        print(f"recording: {path}")
+        print(f"command: {shlex.join(cmd)}")
+        if args.print_only:
+            return 0
+        if args.web:
+            check_ports_free([args.port, args.grpc_port])
     except (ValueError, FileNotFoundError) as err:
         print(f"hdiff-replay: error: {err}", file=sys.stderr)
         return 2
-    print(f"recording: {path}")
-    print(f"command: {shlex.join(cmd)}")
-    if args.print_only:
-        return 0
     if args.web:
-        print(f"web viewer: http://127.0.0.1:{args.port} (Ctrl-C to stop)")
-    try:
-        rc = subprocess.call(cmd)
-    except KeyboardInterrupt:
-        return 130
-    if rc != 0 and not args.web:
+        print(f"web viewer: http://127.0.0.1:{args.port} (Ctrl-C to stop)", flush=True)
+    rc = run_viewer(cmd)
+    if rc not in (0, 130, 143) and not args.web:
         print(
             "hdiff-replay: the native viewer failed (no display?); "
             "try --web and open the printed address in a browser",

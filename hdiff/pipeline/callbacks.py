@@ -3,6 +3,9 @@
 
 from __future__ import annotations
 
+import signal
+import threading
+
 import lightning as L
 
 from hdiff.pipeline.evaluate import metrics_of, plan_tasks
@@ -37,6 +40,50 @@ class EvalCallback(L.Callback):
 
     def on_train_end(self, trainer, module) -> None:
         self._evaluate(trainer, module)
+
+
+class StopBetweenSteps(L.Callback):
+    """Ctrl-C stops training between two steps, once the last one is logged.
+
+    Lightning steps the optimiser before it logs the step's metrics; a Ctrl-C in between
+    (usually during the metric write) left a checkpoint one step past the last logged
+    value, so that step was never logged.  The first Ctrl-C only asks to stop, and the
+    next step start (or the end of training) raises ``KeyboardInterrupt``; a second
+    Ctrl-C interrupts at once.
+    """
+
+    def __init__(self):
+        self.requested = False
+        self.previous = None
+
+    def _request(self, _signum, _frame) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print("\n[hdiff] Ctrl-C: stopping after this step (press again to stop at once)",
+              flush=True)
+
+    def _restore(self) -> None:
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+            self.previous = None
+
+    def on_train_start(self, *_args) -> None:
+        self.requested = False
+        if threading.current_thread() is threading.main_thread():
+            self.previous = signal.signal(signal.SIGINT, self._request)
+
+    def on_train_batch_start(self, *_args) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+
+    def on_train_end(self, *_args) -> None:
+        self._restore()
+        if self.requested:
+            raise KeyboardInterrupt
+
+    def on_exception(self, *_args) -> None:
+        self._restore()
 
 
 class StepAlignedLogging(L.Callback):

@@ -23,7 +23,12 @@ import torch
 from lightning.pytorch.callbacks import RichProgressBar
 from omegaconf import DictConfig, OmegaConf
 
-from hdiff.pipeline.callbacks import EvalCallback, LastCheckpoint, StepAlignedLogging
+from hdiff.pipeline.callbacks import (
+    EvalCallback,
+    LastCheckpoint,
+    StepAlignedLogging,
+    StopBetweenSteps,
+)
 from hdiff.pipeline.config import lower_config, upper_config, validate
 from hdiff.pipeline.data import load_dataset
 from hdiff.pipeline.evaluate_run import evaluate_and_log, resolve_model
@@ -159,6 +164,7 @@ def _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir) -> dict[st
 def _train(module, cfg, role, dataset, exp, logger, run_dir: Path, ckpt: str | None) -> None:
     """Lightning's fit with the checkpoint, evaluation and progress callbacks."""
     callbacks: list[L.Callback] = [
+        StopBetweenSteps(),
         LastCheckpoint(run_dir / "checkpoints", exp["checkpoint_every"], resume_command()),
         StepAlignedLogging()]
     if role == "lower" and int(exp["eval"]["every"]) > 0:

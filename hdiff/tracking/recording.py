@@ -155,7 +155,9 @@ def verify_rrd(path: str | Path) -> None:
         timeout=120,
     )
     if proc.returncode != 0:
+        said = [line.strip() for line in (proc.stdout + proc.stderr).splitlines()]
         raise ValueError(
-            f"{path} failed `rerun rrd verify`; rewrite it and close the recording "
-            f"before reading:\n{proc.stdout[-2000:]}{proc.stderr[-2000:]}"
+            f"{path} failed `rerun rrd verify` ({'; '.join(s for s in said if s)[-500:]}); "
+            "it is truncated or damaged: download or write it again (a recording is "
+            "complete once closed)"
         )

@@ -7,8 +7,9 @@ Store precedence (``resolve_tracking_uri``):
 3. otherwise the embedded default ``sqlite:///mlflow.db`` in the current directory.
 
 Relative SQLite paths are made absolute against the current directory, so a run started
-anywhere records where it logged. ``file:`` stores and bare paths are rejected: MLflow 3
-refuses the filesystem backend. For a SQLite store, artifacts go to
+anywhere records where it logged; a SQLite URI filename (``sqlite:///file:/abs/path.db?
+mode=ro&uri=true``, e.g. a read-only store) is kept as it is. ``file:`` stores and bare
+paths are rejected: MLflow 3 refuses the filesystem backend. For a SQLite store, artifacts go to
 ``<db dir>/mlartifacts/<experiment>`` (a ``file://`` URI fixed when the experiment is
 created); for a server (``http(s)://``) the server decides.
 
@@ -68,7 +69,8 @@ def resolve_tracking_uri(uri: str | None = None) -> str:
                 f"tracking URI {uri!r} names no database file; use sqlite:///mlflow.db"
             )
         db = Path(path).expanduser()
-        uri = _SQLITE + str(db if db.is_absolute() else Path.cwd() / db) + sep + query
+        if not path.startswith("file:"):
+            uri = _SQLITE + str(db if db.is_absolute() else Path.cwd() / db) + sep + query
     return uri
 
 
@@ -76,7 +78,7 @@ def sqlite_path(tracking_uri: str) -> Path | None:
     """The database file of a ``sqlite:///`` URI, ``None`` for other stores."""
     if not tracking_uri.startswith(_SQLITE):
         return None
-    return Path(tracking_uri[len(_SQLITE) :].partition("?")[0])
+    return Path(tracking_uri[len(_SQLITE) :].partition("?")[0].removeprefix("file:"))
 
 
 def default_artifact_location(tracking_uri: str, experiment: str) -> str | None:

@@ -107,3 +107,46 @@ def test_unreachable_server_is_a_clear_error(monkeypatch, capsys) -> None:
     uri = f"http://127.0.0.1:{_free_port()}"
     assert main(["0123abcd", "--tracking-uri", uri, "--print-only"]) == 2
     assert f"cannot read run '0123abcd' from the MLflow store {uri}" in capsys.readouterr().err
+
+
+def _bindable(port: int) -> bool:
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_web_viewer_stops_its_server_on_a_signal(rrd: Path, sig: int) -> None:
+    port, grpc = _free_port(), _free_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hdiff.cli.replay", str(rrd), "--web", "--port", str(port),
+         "--grpc-port", str(grpc)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 30
+        while _bindable(port) and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.3)
+        assert not _bindable(port), "the web viewer never listened"
+        proc.send_signal(sig)                     # to hdiff-replay only, not its group
+        assert proc.wait(timeout=20) == (130 if sig == signal.SIGINT else 143)
+        deadline = time.monotonic() + 10
+        while not (_bindable(port) and _bindable(grpc)) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert _bindable(port) and _bindable(grpc), "the Rerun server outlived hdiff-replay"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def test_web_viewer_refuses_a_taken_port(rrd: Path, capsys) -> None:
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        assert main([str(rrd), "--web", "--port", str(port), "--grpc-port",
+                     str(_free_port())]) == 2
+    err = capsys.readouterr().err
+    assert f"port {port} on 127.0.0.1 is taken" in err and "--port/--grpc-port" in err

@@ -1,0 +1,55 @@
+"""Ctrl-C during ``hdiff-train``, then the printed ``resume=true`` command."""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import signal
+import subprocess
+import time
+
+from tests.cli.conftest import BIN, cli, common
+
+
+def _loss(store: str, run_id: str) -> dict[int, float]:
+    from mlflow import MlflowClient
+
+    history = MlflowClient(store).get_metric_history(run_id, "train/loss")
+    steps = [m.step for m in history]
+    assert len(steps) == len(set(steps)), "a step was logged twice"
+    return {m.step: m.value for m in history}
+
+
+def test_sigint_then_resume_loses_and_repeats_no_step(trained, tmp_path):
+    steps = 60
+    args = ["experiment=smoke", "method=diffuser", "seed=9", f"experiment.steps={steps}",
+            "experiment.checkpoint_every=10", "experiment.eval.every=0",
+            "experiment.eval.final_tasks=0", "progress_bar=false",
+            f"data_dir={trained['root'] / 'data'}",
+            *[a for a in common(tmp_path) if not a.startswith("data_dir")]]
+    env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
+    proc = subprocess.Popen([str(BIN / "hdiff-train"), *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=env)
+    deadline = time.monotonic() + 300
+    while not list(tmp_path.glob("runs/*/checkpoints/last.ckpt")):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stdout.read()
+        time.sleep(0.2)
+    time.sleep(1.0)                                   # somewhere past the first checkpoint
+    proc.send_signal(signal.SIGINT)
+    out = proc.communicate(timeout=120)[0]
+    assert proc.returncode != 0, out
+    (ckpt,) = tmp_path.glob("runs/*/checkpoints/last.ckpt")
+    stop = int(re.search(r"interrupted at step (\d+); saved (\S+)", out).group(1))
+    assert f"saved {ckpt}" in out and 0 < stop < steps
+    command = shlex.split(re.search(r"resume with: (.+)", out).group(1))
+    assert command[0] == "hdiff-train" and command[-1] == "resume=true"
+    run_id = ckpt.parent.parent.name
+    store = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    before = _loss(store, run_id)
+    resumed = cli(command[0], *command[1:])
+    assert resumed.returncode == 0, resumed.stdout[-3000:] + resumed.stderr[-3000:]
+    assert f"resuming lower run {run_id}" in resumed.stdout
+    after = _loss(store, run_id)
+    assert sorted(after) == list(range(steps))       # every step once, at its own index
+    assert all(after[s] == v for s, v in before.items())   # what was logged stays
