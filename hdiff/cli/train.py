@@ -12,4 +12,5 @@ def main(cfg: DictConfig) -> None:
     from hdiff.pipeline.train import run_training
 
     out = run_training(cfg)
-    print(f"[hdiff] training run {out['train_run_id']}, model {out['model']}")
+    if out["train_run_id"] is not None:   # None on the ranks > 0 of a DDP job
+        print(f"[hdiff] training run {out['train_run_id']}, model {out['model']}")

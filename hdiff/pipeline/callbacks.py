@@ -114,10 +114,12 @@ class LastCheckpoint(L.Callback):
         self.resume_hint = resume_hint
 
     def _save(self, trainer: L.Trainer) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_suffix(".tmp")
-        trainer.save_checkpoint(tmp, weights_only=False)
-        tmp.replace(self.path)
+        if trainer.is_global_zero:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        trainer.save_checkpoint(tmp, weights_only=False)  # every DDP rank; rank 0 writes
+        if trainer.is_global_zero:
+            tmp.replace(self.path)
 
     def on_train_batch_end(self, trainer, *_args) -> None:
         if self.every > 0 and trainer.global_step % self.every == 0:
@@ -125,7 +127,7 @@ class LastCheckpoint(L.Callback):
 
     def on_exception(self, trainer, _module, exception: BaseException) -> None:
         self._save(trainer)
-        if isinstance(exception, KeyboardInterrupt):
+        if isinstance(exception, KeyboardInterrupt) and trainer.is_global_zero:
             print(f"[hdiff] interrupted at step {trainer.global_step}; saved {self.path}\n"
                   f"[hdiff] resume with: {self.resume_hint}", flush=True)
 

@@ -9,12 +9,14 @@ level of the same task, seed and scale is always reused, so KeyCond and hgpmp sh
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import io
 import json
 import shlex
 import sys
 import warnings
-from contextlib import nullcontext
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -103,7 +105,8 @@ def fit(module, cfg: DictConfig, role: str, dataset, upper_ref: dict | None = No
     exp = OmegaConf.to_container(cfg.experiment, resolve=True)
     ident = identity(module.config, role, exp, upper_ref["run_id"] if upper_ref else None)
     runs_dir = Path(cfg.runs_dir).resolve()
-    lock = exclusive(runs_dir / ".locks", ident) if role == "upper" else nullcontext()
+    shared = role == "upper" and global_rank() == 0   # ranks > 0 of a DDP job train beside it
+    lock = exclusive(runs_dir / ".locks", ident) if shared else contextlib.nullcontext()
     with lock:
         return _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir)
 
@@ -118,7 +121,7 @@ def _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir) -> dict[st
         model = runs_dir / run_id / "planner.pt"
         if model.is_file():
             print(f"[hdiff] reusing finished {role} run {run_id}")
-            if cfg.get("sweep"):
+            if cfg.get("sweep") and global_rank() == 0:
                 join_sweep(uri, previous, str(cfg.sweep))
             return {"run_id": run_id, "model": str(model), "reused": True}
     run_id, ckpt = None, None
@@ -127,6 +130,9 @@ def _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir) -> dict[st
         if last.is_file():
             run_id, ckpt = previous.info.run_id, str(last)
             print(f"[hdiff] resuming {role} run {run_id} from {last}")
+    if global_rank() > 0:
+        return _follow(module, cfg, role, dataset, exp, runs_dir, ckpt,
+                       lambda: find_run(uri, exp_id, ident))
     method = module.name
     tags = {f"{TAG}task": cfg.task.name, f"{TAG}method": method, f"{TAG}seed": cfg.seed,
             f"{TAG}scale": exp["name"], f"{TAG}role": role, f"{TAG}config_hash": ident}
@@ -159,6 +165,32 @@ def _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir) -> dict[st
     for path in (model, checkpoints.checksum_path(model)):
         log_file(logger.experiment, run_id, path, "model")
     return {"run_id": run_id, "model": str(model), "reused": False}
+
+
+def global_rank() -> int:
+    """This process's rank in a DDP job (0 alone), known before any Trainer exists."""
+    from lightning.pytorch.utilities.rank_zero import rank_zero_only
+
+    return int(getattr(rank_zero_only, "rank", 0))
+
+
+def _follow(module, cfg, role, dataset, exp, runs_dir: Path, ckpt: str | None,
+            newest: Callable[[], Any]) -> dict[str, Any]:
+    """Rank > 0 of a DDP job: train beside rank 0, which alone tracks, writes and
+    evaluates; the model stays in memory (with the upper level's calibration, so both
+    ranks train the lower level under the same K_y).  Once the fit has joined rank 0's,
+    the ``newest`` run of this identity is rank 0's (it exists before its fit starts):
+    its id goes into the lower level's identity, so both ranks resume the same run."""
+    from lightning.pytorch.loggers.logger import DummyExperiment
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        if module.trainable:
+            _train(module, cfg, role, dataset, exp, False, runs_dir, ckpt)
+        run = newest()   # None only for a learning-free lower level, which joins no fit
+        run_id = None if run is None else run.info.run_id
+        if role == "upper":
+            report_upper(module, cfg, DummyExperiment(), run_id)
+    return {"run_id": run_id, "model": None, "reused": False, "module": module.eval()}
 
 
 def _train(module, cfg, role, dataset, exp, logger, run_dir: Path, ckpt: str | None) -> None:
@@ -226,6 +258,8 @@ def ensure_upper(cfg: DictConfig, task, dataset, stats: dict) -> tuple[dict, Upp
     L.seed_everything(int(cfg.seed), verbose=False)
     upper = UpperPlanner(upper_config(cfg, stats))
     ref = fit(upper, cfg, "upper", dataset)
+    if ref.get("module") is not None:   # a DDP rank > 0
+        return ref, ref["module"]
     return ref, checkpoints.load(Path(ref["model"]), expect_task=cfg.task.name)
 
 
@@ -249,6 +283,8 @@ def run_training(cfg: DictConfig) -> dict[str, Any]:
     ref = fit(module, cfg, "lower", dataset, upper_ref)
     out: dict[str, Any] = {"train_run_id": ref["run_id"], "model": ref["model"],
                            "upper_run_id": upper_ref["run_id"] if upper_ref else None}
+    if global_rank() > 0:   # rank 0 evaluates
+        return {**out, "train_run_id": None}
     done = ref["reused"] and (
         f"{TAG}eval_run" in get_run(ref["run_id"], cfg.tracking_uri).data.tags)
     if cfg.experiment.eval.final_tasks and not done:

@@ -32,3 +32,13 @@ def test_datagen_refuses_a_non_positive_size(tmp_path):
     assert out.returncode != 0
     assert "n_steps=0 must be >= 1" in out.stderr
     assert not any(tmp_path.iterdir())                   # nothing was generated
+
+
+def test_demo_prints_absolute_paths(tmp_path, monkeypatch, capsys):
+    from hdiff.cli.demo import main
+
+    monkeypatch.chdir(tmp_path)
+    main(["--gp-only", "--out", "demo_out"])
+    (wrote,) = [line for line in capsys.readouterr().out.splitlines()
+                if line.startswith("wrote ")]
+    assert wrote == f"wrote {tmp_path / 'demo_out' / 'gp_prior.png'}"
