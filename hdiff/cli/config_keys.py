@@ -1,11 +1,12 @@
-"""Refuse an unknown key that a ``+key=value`` / ``++key=value`` override would add.
+"""Refuse an unknown key on the command line, also one that ``+`` / ``++`` would add.
 
-Hydra refuses an unknown ``key=value`` but adds whatever ``+`` names, so a typo such as
-``+experiment.stesp=5`` (the form Hydra's own error suggests) was silently ignored.  Every
-added key must be one of the defaults': the CLI's primary config and the union of all
-options of its config groups (so ``+experiment.diffusion_steps=8`` under
-``experiment=cpu`` is fine: ``smoke`` has it).  Beneath a node the command line deletes
-with ``~`` anything goes, which keeps replacing a whole sub-tree possible::
+Hydra refuses an unknown ``key=value`` (without listing the valid keys) but adds whatever
+``+`` names, so a typo such as ``+experiment.stesp=5`` (the form Hydra's own error
+suggests) was silently ignored.  Every key must be one of the defaults': the CLI's
+primary config and the union of all options of its config groups (so
+``+experiment.diffusion_steps=8`` under ``experiment=cpu`` is fine: ``smoke`` has it).
+Beneath a node the command line deletes with ``~`` anything goes, which keeps replacing a
+whole sub-tree possible::
 
     '~experiment.upper.net' '+experiment.upper.net={kind: key_transformer, width: 128}'
 """
@@ -72,9 +73,10 @@ def _missing(tree: dict[str, Any], parts: list[str]) -> tuple[str, str, list[str
     return None
 
 
-def check_added_keys(overrides: list[str], config_name: str, conf_dir: Path = CONF_DIR
-                     ) -> None:
-    """``ValueError`` naming the first added key the defaults lack, and the valid keys."""
+def check_keys(overrides: list[str], config_name: str, added_only: bool = True,
+               conf_dir: Path = CONF_DIR) -> None:
+    """``ValueError`` naming the first key (only those ``+``/``++`` add, by default) that
+    the defaults lack, and the valid keys beside it."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
     parsed = OverridesParser.create().parse_overrides(list(overrides))
@@ -82,7 +84,8 @@ def check_added_keys(overrides: list[str], config_name: str, conf_dir: Path = CO
     tree = None
     for ov in parsed:
         key = ov.key_or_group
-        if not (ov.is_add() or ov.is_force_add()) or key.startswith("hydra"):
+        adds = ov.is_add() or ov.is_force_add()
+        if ov.is_delete() or (added_only and not adds) or key.startswith("hydra"):
             continue
         if _is_group(key, conf_dir) or any(key == d or key.startswith(f"{d}.")
                                            for d in deleted):

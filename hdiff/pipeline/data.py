@@ -22,8 +22,8 @@ def load_dataset(task, cfg: DictConfig):
             return task.dataset(data_dir, "train")
         except FileNotFoundError:
             pass
-        print(f"[hdiff] no {cfg.task.name} dataset in {data_dir}: generating a tiny one for "
-              f"experiment={cfg.experiment.name}")
+        print(f"[hdiff] no {cfg.task.name} dataset in {data_dir.resolve()}: generating a "
+              f"tiny one for experiment={cfg.experiment.name}")
         data_seed = int(cfg.task.get("dataset", {}).get("seed", 0))  # the data, not the run
         task.generate_dataset(data_dir, data_seed, OmegaConf.to_container(smoke, resolve=True))
     return task.dataset(data_dir, "train")

@@ -7,7 +7,7 @@ import shutil
 
 import pytest
 
-from hdiff.cli.config_keys import check_added_keys
+from hdiff.cli.config_keys import check_keys
 from tests.cli.conftest import cli, common
 
 
@@ -28,11 +28,12 @@ def _runs(store: str) -> list[str]:
 
 @pytest.mark.parametrize("name, args, valid", [
     ("hdiff-train", ["+experiment.stesp=5"], "steps"),
+    ("hdiff-train", ["experiment.stesp=5"], "steps"),
     ("hdiff-train", ["+method.ky_scael=2"], "ky_scale"),
     ("hdiff-eval", ["run=x", "++experiment.upper.net.widht=3"], "width"),
     ("hdiff-datagen", ["+n_step=5"], "n_steps"),
 ])
-def test_an_unknown_key_added_with_plus_is_refused(trained, name, args, valid):
+def test_an_unknown_key_is_refused_also_with_plus(trained, name, args, valid):
     before = _runs(trained["store"])
     line = _one_line(cli(name, "experiment=smoke" if name != "hdiff-datagen" else "seed=0",
                          *common(trained["root"]), *args))
@@ -51,12 +52,12 @@ def test_a_subtree_replaced_with_tilde_and_plus_is_accepted(trained):
 
 
 def test_every_plus_override_of_the_sweeps_and_docs_passes_the_check():
-    check_added_keys(["~experiment.upper.net", "+experiment.upper.net={kind: key_transformer,"
+    check_keys(["~experiment.upper.net", "+experiment.upper.net={kind: key_transformer,"
                       " width: 128, n_layers: 3, n_heads: 4}", "+experiment.diffusion_steps=8",
                       "+experiment.upper.report.n_windows=100", "++experiment.steps=5",
                       "+hydra/launcher=joblib", "ablation=fixed_ky"], "train")
     with pytest.raises(ValueError, match="experiment.upper.net has no 'widht'"):
-        check_added_keys(["+experiment.upper.net.widht=3"], "train")
+        check_keys(["+experiment.upper.net.widht=3"], "train")
 
 
 def test_full_error_shows_the_traceback(trained):
