@@ -36,22 +36,21 @@ def _union(a: dict, b: dict) -> dict:
     return out
 
 
-def _load(path: Path) -> dict:
+def _load(path: Path) -> tuple[dict, list]:
+    """A config file's keys and its defaults list."""
     node = OmegaConf.to_container(OmegaConf.load(path), resolve=False) or {}
-    node.pop("defaults", None)
-    return node
+    return node, node.pop("defaults", [])
 
 
 def known_keys(config_name: str, conf_dir: Path = CONF_DIR) -> dict[str, Any]:
     """The key tree of ``config_name``'s defaults, each group the union of its options."""
-    primary = OmegaConf.to_container(OmegaConf.load(conf_dir / f"{config_name}.yaml"))
-    tree = _load(conf_dir / f"{config_name}.yaml")
-    for entry in primary.get("defaults", []):
+    tree, defaults = _load(conf_dir / f"{config_name}.yaml")
+    for entry in defaults:
         group = next(iter(entry)) if isinstance(entry, dict) else None
         if group is None or group.startswith(("hydra", "override")):
             continue
         for option in sorted((conf_dir / group).glob("*.yaml")):
-            node = _load(option)
+            node = _load(option)[0]
             is_global = option.read_text().lstrip().startswith(GLOBAL_PACKAGE)
             tree = _union(tree, node if is_global else {group: node})
     return _union(tree, {k: v for k, v in READ_WITH_DEFAULTS.items() if k in tree})

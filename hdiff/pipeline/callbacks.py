@@ -1,5 +1,5 @@
 """Training callbacks: periodic evaluation on a fixed small task set (the paper's curves),
-``last.ckpt`` for resuming, metrics logged at their own step after a resume."""
+Ctrl-C between steps, ``last.ckpt`` for resuming, metrics at their own step after it."""
 
 from __future__ import annotations
 
