@@ -3,7 +3,9 @@ Ctrl-C between steps, ``last.ckpt`` for resuming, metrics at their own step afte
 
 from __future__ import annotations
 
+import os
 import signal
+import sys
 import threading
 
 import lightning as L
@@ -60,8 +62,9 @@ class StopBetweenSteps(L.Callback):
         if self.requested:
             raise KeyboardInterrupt
         self.requested = True
-        print("\n[hdiff] Ctrl-C: stopping after this step (press again to stop at once)",
-              flush=True)
+        # os.write: a print here could re-enter a print the signal interrupted
+        os.write(sys.stderr.fileno(),
+                 b"\n[hdiff] Ctrl-C: stopping after this step (press again to stop at once)\n")
 
     def _restore(self) -> None:
         if self.previous is not None:

@@ -17,7 +17,7 @@ def test_ddp_trains_one_run_per_model_logged_once_and_consistent(trained, tmp_pa
     args = [f"data_dir={trained['root'] / 'data'}",
             *[a for a in common(tmp_path) if not a.startswith("data_dir")]]
     out = cli("hdiff-train", "experiment=smoke", "method=hgpmp", "device=cpu", "devices=2",
-              "strategy=ddp", "progress_bar=false", *args)
+              "strategy=ddp", "threads=1", "progress_bar=false", *args)
     text = out.stdout + out.stderr
     assert out.returncode == 0, text[-4000:]
     assert "Traceback" not in text

@@ -42,6 +42,7 @@ def test_sigint_then_resume_loses_and_repeats_no_step(trained, tmp_path):
     (ckpt,) = tmp_path.glob("runs/*/checkpoints/last.ckpt")
     stop = int(re.search(r"interrupted at step (\d+); saved (\S+)", out).group(1))
     assert f"saved {ckpt}" in out and 0 < stop < steps
+    assert "Ctrl-C: stopping after this step" in out
     command = shlex.split(re.search(r"resume with: (.+)", out).group(1))
     assert command[0] == "hdiff-train" and command[-1] == "resume=true"
     run_id = ckpt.parent.parent.name
