@@ -78,3 +78,24 @@ def test_replaying_a_training_run_picks_its_evaluation_run(trained, tmp_path, ca
     assert out[0] == (f"run {trained['train_run']} is a training run: replaying its "
                       f"evaluation run {trained['eval_run']}")
     assert out[1] == f"recording: {tmp_path / trained['eval_run'] / 'rollouts.rrd'}"
+
+
+def test_a_truncated_model_without_checksum_is_refused(trained, tmp_path):
+    model = tmp_path / "planner.pt"
+    model.write_bytes(trained["model"].read_bytes()[:4096])
+    out = cli("hdiff-eval", f"run={model}", "experiment=smoke", "n_tasks=1", *common(tmp_path))
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stderr
+    assert out.stderr.startswith(f"error: {model} is not a readable hdiff model file")
+
+
+def test_a_corrupt_dataset_is_refused_and_left_for_the_user(trained, tmp_path):
+    data = tmp_path / "data"
+    shutil.copytree(trained["root"] / "data", data)
+    part = sorted(data.rglob("*.arrow"))[0]
+    part.write_bytes(part.read_bytes()[:100])
+    files = {p: p.read_bytes() for p in data.rglob("*") if p.is_file()}
+    out = cli("hdiff-train", "experiment=smoke", "method=diffuser", *common(tmp_path))
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stderr
+    assert "is corrupt" in out.stderr and "hdiff-datagen" in out.stderr
+    assert {p: p.read_bytes() for p in data.rglob("*") if p.is_file()} == files
+    assert not (tmp_path / "runs").exists()
