@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hdiff.cli.errors import reported
 from hdiff.cli.noise import quiet_third_party
 from hdiff.diffusion import StructuredDiffusion
 from hdiff.gp import GPPrior
@@ -90,10 +91,11 @@ def main(argv=None) -> None:
     args.out = args.out.resolve()
     os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
     quiet_third_party()
-    gp_demo(args.out)
-    if args.gp_only:
-        return
-    out = maze_demo(args.out, args.steps, args.data_steps, args.tasks, args.upper_steps)
+    with reported(f"sqlite:///{args.out / 'mlflow.db'}"):
+        gp_demo(args.out)
+        if args.gp_only:
+            return
+        out = maze_demo(args.out, args.steps, args.data_steps, args.tasks, args.upper_steps)
     run_dir = Path(out["out_dir"])
     print("\nwhere to look:")
     print(f"  plans picture   {run_dir / 'plans.png'}")

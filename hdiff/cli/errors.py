@@ -18,7 +18,8 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     from mlflow.exceptions import MlflowException
     from omegaconf.errors import OmegaConfBaseException
 
-    return ValueError, FileNotFoundError, PermissionError, MlflowException, OmegaConfBaseException
+    return (ValueError, FileNotFoundError, FileExistsError, NotADirectoryError,
+            IsADirectoryError, PermissionError, MlflowException, OmegaConfBaseException)
 
 
 def one_line(err: BaseException, tracking_uri: str | None = None) -> str:

@@ -42,3 +42,14 @@ def test_demo_prints_absolute_paths(tmp_path, monkeypatch, capsys):
     (wrote,) = [line for line in capsys.readouterr().out.splitlines()
                 if line.startswith("wrote ")]
     assert wrote == f"wrote {tmp_path / 'demo_out' / 'gp_prior.png'}"
+
+
+def test_demo_reports_a_bad_output_folder_in_one_line(tmp_path, capsys):
+    from hdiff.cli.demo import main
+
+    (tmp_path / "file").write_text("")
+    with pytest.raises(SystemExit) as stop:
+        main(["--gp-only", "--out", str(tmp_path / "file" / "out")])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"error: [Errno 20] Not a directory: '{tmp_path / 'file' / 'out'}'"
