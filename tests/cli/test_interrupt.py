@@ -1,4 +1,4 @@
-"""Ctrl-C during ``hdiff-train``, then the printed ``resume=true`` command."""
+"""``hdiff-train`` stopped by Ctrl-C or SIGKILL, then continued with ``resume=true``."""
 
 from __future__ import annotations
 
@@ -11,6 +11,8 @@ import time
 
 from tests.cli.conftest import BIN, cli, common
 
+STEPS = 60
+
 
 def _loss(store: str, run_id: str) -> dict[int, float]:
     from mlflow import MlflowClient
@@ -21,9 +23,10 @@ def _loss(store: str, run_id: str) -> dict[int, float]:
     return {m.step: m.value for m in history}
 
 
-def test_sigint_then_resume_loses_and_repeats_no_step(trained, tmp_path):
-    steps = 60
-    args = ["experiment=smoke", "method=diffuser", "seed=9", f"experiment.steps={steps}",
+def _train_and_stop(trained, tmp_path, sig: int) -> tuple[list[str], str]:
+    """Start a smoke training, send ``sig`` once its first checkpoint exists; its
+    overrides and its output."""
+    args = ["experiment=smoke", "method=diffuser", "seed=9", f"experiment.steps={STEPS}",
             "experiment.checkpoint_every=10", "experiment.eval.every=0",
             "experiment.eval.final_tasks=0", "progress_bar=false",
             f"data_dir={trained['root'] / 'data'}",
@@ -36,15 +39,14 @@ def test_sigint_then_resume_loses_and_repeats_no_step(trained, tmp_path):
         assert proc.poll() is None and time.monotonic() < deadline, proc.stdout.read()
         time.sleep(0.2)
     time.sleep(1.0)                                   # somewhere past the first checkpoint
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(sig)
     out = proc.communicate(timeout=120)[0]
     assert proc.returncode != 0, out
+    return args, out
+
+
+def _resume_and_check(command: list[str], tmp_path) -> None:
     (ckpt,) = tmp_path.glob("runs/*/checkpoints/last.ckpt")
-    stop = int(re.search(r"interrupted at step (\d+); saved (\S+)", out).group(1))
-    assert f"saved {ckpt}" in out and 0 < stop < steps
-    assert "Ctrl-C: stopping after this step" in out
-    command = shlex.split(re.search(r"resume with: (.+)", out).group(1))
-    assert command[0] == "hdiff-train" and command[-1] == "resume=true"
     run_id = ckpt.parent.parent.name
     store = f"sqlite:///{tmp_path / 'mlflow.db'}"
     before = _loss(store, run_id)
@@ -52,5 +54,21 @@ def test_sigint_then_resume_loses_and_repeats_no_step(trained, tmp_path):
     assert resumed.returncode == 0, resumed.stdout[-3000:] + resumed.stderr[-3000:]
     assert f"resuming lower run {run_id}" in resumed.stdout
     after = _loss(store, run_id)
-    assert sorted(after) == list(range(steps))       # every step once, at its own index
+    assert sorted(after) == list(range(STEPS))        # every step once, at its own index
     assert all(after[s] == v for s, v in before.items())   # what was logged stays
+
+
+def test_ctrl_c_then_the_printed_resume_command(trained, tmp_path):
+    _, out = _train_and_stop(trained, tmp_path, signal.SIGINT)
+    (ckpt,) = tmp_path.glob("runs/*/checkpoints/last.ckpt")
+    stop = int(re.search(r"interrupted at step (\d+); saved (\S+)", out).group(1))
+    assert f"saved {ckpt}" in out and 0 < stop < STEPS
+    assert "Ctrl-C: stopping after this step" in out
+    command = shlex.split(re.search(r"resume with: (.+)", out).group(1))
+    assert command[0] == "hdiff-train" and command[-1] == "resume=true"
+    _resume_and_check(command, tmp_path)
+
+
+def test_sigkill_then_resume(trained, tmp_path):
+    args, _ = _train_and_stop(trained, tmp_path, signal.SIGKILL)
+    _resume_and_check(["hdiff-train", *args, "resume=true"], tmp_path)
