@@ -23,7 +23,7 @@ from hdiff.cli import CONF_DIR
 #: keys the code reads with a default that no config file sets
 READ_WITH_DEFAULTS = {"experiment": {"upper": {"report": {"n_windows": None,
                                                           "samples_per_window": None}}}}
-GLOBAL_PACKAGE = "# @package _global_"
+PACKAGE = "# @package "
 
 
 def _union(a: dict, b: dict) -> dict:
@@ -42,17 +42,36 @@ def _load(path: Path) -> tuple[dict, list]:
     return node, node.pop("defaults", [])
 
 
+def _package(path: Path, group: str) -> list[str]:
+    """Where a group option's keys go: its ``# @package`` header, else the group."""
+    package = group
+    for line in path.read_text().splitlines():
+        if not line.startswith("#"):
+            break
+        if line.startswith(PACKAGE):
+            package = line[len(PACKAGE):].strip()
+    if package == "_global_":
+        return []
+    return (group if package == "_group_" else package).replace("/", ".").split(".")
+
+
+def _nest(parts: list[str], node: dict) -> dict:
+    for part in reversed(parts):
+        node = {part: node}
+    return node
+
+
 def known_keys(config_name: str, conf_dir: Path = CONF_DIR) -> dict[str, Any]:
-    """The key tree of ``config_name``'s defaults, each group the union of its options."""
+    """The key tree of ``config_name``'s defaults, each group the union of its options
+    (``optional`` groups too, e.g. a method's per-task settings)."""
     tree, defaults = _load(conf_dir / f"{config_name}.yaml")
     for entry in defaults:
-        group = next(iter(entry)) if isinstance(entry, dict) else None
-        if group is None or group.startswith(("hydra", "override")):
+        group = next(iter(entry)) if isinstance(entry, dict) else ""
+        group = group.removeprefix("optional ").strip()
+        if not group or group.startswith(("hydra", "override")):
             continue
         for option in sorted((conf_dir / group).glob("*.yaml")):
-            node = _load(option)[0]
-            is_global = option.read_text().lstrip().startswith(GLOBAL_PACKAGE)
-            tree = _union(tree, node if is_global else {group: node})
+            tree = _union(tree, _nest(_package(option, group), _load(option)[0]))
     return _union(tree, {k: v for k, v in READ_WITH_DEFAULTS.items() if k in tree})
 
 

@@ -7,7 +7,7 @@ import shutil
 
 import pytest
 
-from hdiff.cli.config_keys import check_keys
+from hdiff.cli.config_keys import check_keys, known_keys
 from tests.cli.conftest import cli, common
 
 
@@ -58,6 +58,23 @@ def test_every_plus_override_of_the_sweeps_and_docs_passes_the_check():
                       "+hydra/launcher=joblib", "ablation=fixed_ky"], "train")
     with pytest.raises(ValueError, match="experiment.upper.net has no 'widht'"):
         check_keys(["+experiment.upper.net.widht=3"], "train")
+
+
+def test_the_key_tree_follows_package_headers_and_optional_groups(tmp_path):
+    files = {"train.yaml": "defaults:\n  - method: a\n  - optional method_task: ${method}_x\n"
+                           "  - ablation: none\n  - _self_\nseed: 0\n",
+             "method/a.yaml": "kind: a\n",
+             "method_task/a_x.yaml": "# @package method\n# per-task settings\nresidual: p\n",
+             "ablation/none.yaml": "# @package _global_\nablation_name: none\n"}
+    for name, text in files.items():
+        (tmp_path / name).parent.mkdir(exist_ok=True)
+        (tmp_path / name).write_text(text)
+    assert known_keys("train", tmp_path) == {
+        "seed": 0, "method": {"kind": "a", "residual": "p"}, "ablation_name": "none"}
+    check_keys(["method.residual=q", "method_task=a_x", "ablation_name=x"], "train",
+               added_only=False, conf_dir=tmp_path)
+    with pytest.raises(ValueError, match="method has no 'residul'; its keys are: kind, resid"):
+        check_keys(["method.residul=q"], "train", added_only=False, conf_dir=tmp_path)
 
 
 def test_full_error_shows_the_traceback(trained):
