@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hdiff.cli.errors import reported
+from hdiff.cli.noise import quiet_third_party
 from hdiff.diffusion import StructuredDiffusion
 from hdiff.gp import GPPrior
 from hdiff.gp.plot import plot_prior
@@ -86,11 +88,14 @@ def main(argv=None) -> None:
     parser.add_argument("--tasks", type=int, default=10, help="evaluation tasks")
     parser.add_argument("--gp-only", action="store_true", help="only the GP-core picture")
     args = parser.parse_args(argv)
+    args.out = args.out.resolve()
     os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
-    gp_demo(args.out)
-    if args.gp_only:
-        return
-    out = maze_demo(args.out, args.steps, args.data_steps, args.tasks, args.upper_steps)
+    quiet_third_party()
+    with reported(f"sqlite:///{args.out / 'mlflow.db'}"):
+        gp_demo(args.out)
+        if args.gp_only:
+            return
+        out = maze_demo(args.out, args.steps, args.data_steps, args.tasks, args.upper_steps)
     run_dir = Path(out["out_dir"])
     print("\nwhere to look:")
     print(f"  plans picture   {run_dir / 'plans.png'}")

@@ -1,6 +1,12 @@
-"""Training callbacks: periodic evaluation on a fixed small task set (the paper's curves)."""
+"""Training callbacks: periodic evaluation on a fixed small task set (the paper's curves),
+Ctrl-C between steps, ``last.ckpt`` for resuming, metrics at their own step after it."""
 
 from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
 
 import lightning as L
 
@@ -38,29 +44,95 @@ class EvalCallback(L.Callback):
         self._evaluate(trainer, module)
 
 
+class StopBetweenSteps(L.Callback):
+    """Ctrl-C stops training between two steps, once the last one is logged.
+
+    Lightning steps the optimiser before it logs the step's metrics; a Ctrl-C in between
+    (usually during the metric write) left a checkpoint one step past the last logged
+    value, so that step was never logged.  The first Ctrl-C only asks to stop, and the
+    next step start (or the end of training) raises ``KeyboardInterrupt``; a second
+    Ctrl-C interrupts at once.
+    """
+
+    def __init__(self):
+        self.requested = False
+        self.previous = None
+
+    def _request(self, _signum, _frame) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        # os.write: a print here could re-enter a print the signal interrupted
+        os.write(sys.stderr.fileno(),
+                 b"\n[hdiff] Ctrl-C: stopping after this step (press again to stop at once)\n")
+
+    def _restore(self) -> None:
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+            self.previous = None
+
+    def on_train_start(self, *_args) -> None:
+        self.requested = False
+        if threading.current_thread() is threading.main_thread():
+            self.previous = signal.signal(signal.SIGINT, self._request)
+
+    def on_train_batch_start(self, *_args) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+
+    def on_train_end(self, *_args) -> None:
+        self._restore()
+        if self.requested:
+            raise KeyboardInterrupt
+
+    def on_exception(self, *_args) -> None:
+        self._restore()
+
+
+class StepAlignedLogging(L.Callback):
+    """Log each step's metrics at that optimiser step, also after ``resume=true``.
+
+    Lightning logs at its count of batches that stepped, and on restoring a checkpoint
+    adds one to it, assuming the save happened in ``on_train_batch_end``.  The
+    ``last.ckpt`` written on Ctrl-C is saved elsewhere, so after a resume the count ran
+    one ahead: one step never logged and every later one logged a step late.  With one
+    optimiser and no gradient accumulation that count is ``global_step`` by definition.
+    """
+
+    def on_train_batch_start(self, trainer: L.Trainer, *_args) -> None:
+        trainer.fit_loop.epoch_loop._batches_that_stepped = trainer.global_step
+
+
 class LastCheckpoint(L.Callback):
     """Keep ``<dir>/last.ckpt`` current: every ``every`` steps, on an exception (Ctrl-C
     included) and at the end.  Written to a temporary file first, so an interruption
-    while saving never destroys the previous checkpoint."""
+    while saving never destroys the previous checkpoint.  On Ctrl-C it prints where the
+    checkpoint is and ``resume_hint``, the command that continues the run."""
 
-    def __init__(self, dirpath, every: int):
+    def __init__(self, dirpath, every: int, resume_hint: str = ""):
         from pathlib import Path
 
-        self.path = Path(dirpath) / "last.ckpt"
+        self.path = Path(dirpath).resolve() / "last.ckpt"
         self.every = int(every)
+        self.resume_hint = resume_hint
 
     def _save(self, trainer: L.Trainer) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_suffix(".tmp")
-        trainer.save_checkpoint(tmp, weights_only=False)
-        tmp.replace(self.path)
+        if trainer.is_global_zero:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        trainer.save_checkpoint(tmp, weights_only=False)  # every DDP rank; rank 0 writes
+        if trainer.is_global_zero:
+            tmp.replace(self.path)
 
     def on_train_batch_end(self, trainer, *_args) -> None:
         if self.every > 0 and trainer.global_step % self.every == 0:
             self._save(trainer)
 
-    def on_exception(self, trainer, *_args) -> None:
+    def on_exception(self, trainer, _module, exception: BaseException) -> None:
         self._save(trainer)
+        if isinstance(exception, KeyboardInterrupt) and trainer.is_global_zero:
+            print(f"[hdiff] interrupted at step {trainer.global_step}; saved {self.path}\n"
+                  f"[hdiff] resume with: {self.resume_hint}", flush=True)
 
     def on_train_end(self, trainer, *_args) -> None:
         self._save(trainer)
