@@ -101,9 +101,9 @@ def test_projected_residual_is_the_gp_posterior_shape(workdir, trained):
     rep = {k: v.expand(n, *v.shape[1:]) for k, v in nk.items()}
     prior = planner.make_prior(rep)
     compose = planner.output_map(prior, rep)
-    cols = k0.T.reshape(n, task.horizon, 7).float()
+    cols = k0.T.reshape(n, task.horizon, 7)    # float64: K₀ ≫ K, so float32 would cancel
     xi = prior.mean.to(cols)
-    shaped = (compose(cols) - xi).double().reshape(n, n).T        # (I − P) K₀, column-wise
+    shaped = (compose(cols) - xi).reshape(n, n).T                  # (I − P) K₀, column-wise
     post = planner.base_prior.condition(
         nk["times"][0].numpy(), nk["values"][:1].double().numpy(), nk["var"][0].numpy(),
         dims=task.key_dims).positions(planner.keep).dense_covariance()
