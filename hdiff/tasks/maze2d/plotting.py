@@ -60,23 +60,53 @@ def draw_plan(ax: Any, maze: Maze, plans: dict[str, np.ndarray], b: int,
         ax.plot(*pos[-1], "s", color="red", ms=5 * marker_scale)
 
 
-def plot_plans(plans: dict[str, np.ndarray], path: Path, max_plans: int = 8,
-               title: str | None = None) -> Path:
-    """PNG of up to ``max_plans`` plans, each drawn by :func:`draw_plan`."""
+def plans_figure(plans: dict[str, np.ndarray], max_plans: int = 8, title: str | None = None):
+    """Figure of up to ``max_plans`` plans, each drawn by :func:`draw_plan` and titled
+    success or failure, with one legend; the default title counts the successes."""
     maze = maze_of(plans)
     n = min(max_plans, len(plans["positions"]))
     cols = min(n, 4)
     rows = int(np.ceil(n / cols))
     scale = 2.5 + 0.2 * max(maze.n_cols, maze.n_rows)
-    fig, axes = plt.subplots(rows, cols, figsize=(scale * cols, scale * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(scale * cols, scale * rows + 0.8),
+                             squeeze=False)
     for b, ax in enumerate(axes.ravel()):
         if b >= n:
             ax.axis("off")
             continue
         draw_plan(ax, maze, plans, b)
+        ax.set_xlabel("x")
+        ax.set_ylabel("y")
+        if "success" in plans:
+            ok = bool(plans["success"][b])
+            ax.set_title(f"plan {b}: {'success' if ok else 'failure'}", fontsize=9,
+                         color="tab:green" if ok else "tab:red")
+    handles = [plt.Line2D([], [], ls="", marker="o", color="tab:green", label="start"),
+               plt.Line2D([], [], ls="", marker="*", ms=10, color="tab:red", label="goal"),
+               plt.Line2D([], [], ls="", marker=".", color="tab:purple",
+                          label="plan (dark → light: time)"),
+               Rectangle((0, 0), 1, 1, color="0.35", label="wall")]
+    if "waypoints" in plans:
+        handles.append(plt.Line2D([], [], ls="", marker="x", color="tab:orange",
+                                  label="upper-level waypoints (2σ: K_y)"))
+    if "success" in plans:
+        handles.append(plt.Line2D([], [], ls="", marker="s", color="red",
+                                  label="end of a failed plan"))
+    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 3), fontsize=8,
+               frameon=False)
+    if title is None and "success" in plans:
+        title = (f"Maze2D {maze.name}: {int(np.sum(plans['success'][:n]))} of {n} plans "
+                 "shown succeed")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    return fig
+
+
+def plot_plans(plans: dict[str, np.ndarray], path: Path, max_plans: int = 8,
+               title: str | None = None) -> Path:
+    """PNG of :func:`plans_figure`."""
+    fig = plans_figure(plans, max_plans, title)
+    fig.tight_layout(rect=(0, 0.08, 1, 1), h_pad=2.0)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110, bbox_inches="tight")

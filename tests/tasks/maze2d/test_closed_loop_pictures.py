@@ -34,6 +34,18 @@ def test_plot_and_rerun(small_data, tmp_path):
         "upper": upper, "waypoint_cov": np.tile(np.diag([0.01, 0.02]), (4, 8, 1, 1))})
     png = task.plot_plans(plans, tmp_path / "plans.png", max_plans=4)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    from hdiff.tasks.maze2d.plotting import plans_figure
+
+    plans["success"][1] = False
+    fig = plans_figure(plans, max_plans=4)
+    axes = [ax for ax in fig.axes if ax.get_title()]
+    assert [ax.get_title() for ax in axes] == ["plan 0: success", "plan 1: failure",
+                                              "plan 2: success", "plan 3: success"]
+    assert all(ax.get_xlabel() == "x" and ax.get_ylabel() == "y" for ax in axes)
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert {"start", "goal", "wall", "end of a failed plan"} <= set(labels)
+    assert any("waypoints" in t for t in labels)
+    assert fig._suptitle.get_text().endswith("3 of 4 plans shown succeed")
     rec = rr.RecordingStream("hdiff_maze2d_test")
     rec.save(tmp_path / "plans.rrd")
     task.log_rerun(plans, rec)
