@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +51,28 @@ def gp_demo(out_dir: Path, horizon: int = 128, n_samples: int = 16, seed: int = 
     return path
 
 
+_START = time.perf_counter()
+
+
+def stage(message: str) -> None:
+    """A stage line with the elapsed time, flushed (also when piped)."""
+    print(f"[demo {time.perf_counter() - _START:6.1f} s] {message}", flush=True)
+
+
+def explain(run_dir: Path) -> None:
+    """The evaluation's outcome and what its numbers mean."""
+    plans = np.load(run_dir / "plans.npz")
+    ok, n = int(plans["success"].sum()), len(plans["success"])
+    stage(f"hgpmp planned {ok} of {n} held-out umaze tasks successfully, open loop")
+    lines = ["open-loop success (the paper's criterion): the plan itself reaches the goal "
+             "without entering a wall.",
+             "eval/closed_loop_success_rate in the evaluation run: the plan tracked by a "
+             "controller in MuJoCo ends near the goal (docs/maze2d.md).",
+             "This demo trains briefly; results/cpu/README.md has the full cpu-scale runs "
+             "of every method."]
+    print("\n".join("  " + line for line in lines), flush=True)
+
+
 def maze_demo(out_dir: Path, steps: int, n_data: int, n_tasks: int, upper_steps: int) -> dict:
     from hydra import compose, initialize_config_dir
 
@@ -72,9 +95,10 @@ def maze_demo(out_dir: Path, steps: int, n_data: int, n_tasks: int, upper_steps:
     try:
         task.dataset(Path(cfg.data_dir))
     except FileNotFoundError:
-        print(f"generating {n_data} Maze2D umaze steps into {cfg.data_dir}")
+        stage(f"generating {n_data} Maze2D umaze steps into {cfg.data_dir}")
         task.generate_dataset(Path(cfg.data_dir), 0, {"n_steps": n_data})
-    print(f"training hgpmp (upper level {upper_steps} steps, lower level {steps} steps) ...")
+    stage(f"training hgpmp (upper level {upper_steps} steps, lower level {steps} steps), then "
+          f"evaluating it on {n_tasks} tasks ...")
     return run_training(cfg)
 
 
@@ -92,11 +116,13 @@ def main(argv=None) -> None:
     os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
     quiet_third_party()
     with reported(f"sqlite:///{args.out / 'mlflow.db'}"):
+        stage("the GP core: a prior conditioned on key states")
         gp_demo(args.out)
         if args.gp_only:
             return
         out = maze_demo(args.out, args.steps, args.data_steps, args.tasks, args.upper_steps)
     run_dir = Path(out["out_dir"])
+    explain(run_dir)
     print("\nwhere to look:")
     print(f"  plans picture   {run_dir / 'plans.png'}")
     print(f"  plans           {run_dir / 'plans.npz'}")

@@ -53,3 +53,20 @@ def test_demo_reports_a_bad_output_folder_in_one_line(tmp_path, capsys):
     assert stop.value.code == 2
     err = capsys.readouterr().err.strip()
     assert err == f"error: [Errno 20] Not a directory: '{tmp_path / 'file' / 'out'}'"
+
+
+def test_demo_stage_lines_carry_elapsed_time_and_explain_the_result(tmp_path, capsys):
+    import re
+
+    import numpy as np
+
+    from hdiff.cli.demo import explain, main
+
+    main(["--gp-only", "--out", str(tmp_path / "demo_out")])
+    first = capsys.readouterr().out.splitlines()[0]
+    assert re.fullmatch(r"\[demo +\d+\.\d s\] the GP core: .*", first), first
+    np.savez(tmp_path / "plans.npz", success=np.array([True, False, True]))
+    explain(tmp_path)
+    out = capsys.readouterr().out
+    assert "planned 2 of 3 held-out umaze tasks successfully, open loop" in out
+    assert "open-loop success (the paper's criterion)" in out
