@@ -131,8 +131,10 @@ def test_web_viewer_stops_its_server_on_a_signal(rrd: Path, sig: int) -> None:
             time.sleep(0.3)
         assert not _bindable(port), "the web viewer never listened"
         proc.send_signal(sig)                     # to hdiff-replay only, not its group
-        assert proc.wait(timeout=20) == (130 if sig == signal.SIGINT else 143)
-        deadline = time.monotonic() + 10
+        # generous: a loaded CI machine can take long to stop the viewer (hdiff-replay
+        # escalates to SIGKILL after 10 s); the assertion is that it stops, not how fast
+        assert proc.wait(timeout=90) == (130 if sig == signal.SIGINT else 143)
+        deadline = time.monotonic() + 30
         while not (_bindable(port) and _bindable(grpc)) and time.monotonic() < deadline:
             time.sleep(0.2)
         assert _bindable(port) and _bindable(grpc), "the Rerun server outlived hdiff-replay"
