@@ -13,6 +13,7 @@ from collections.abc import Sequence
 
 from analysis.report import PARTS, build_report, log_to_parent
 from analysis.runs import describe_runs, load_runs
+from hdiff.cli.noise import quiet_third_party
 
 
 def parser() -> argparse.ArgumentParser:
@@ -44,6 +45,7 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> None:
     args = parser().parse_args(argv)
+    quiet_third_party()
     os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
     os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
     try:

@@ -6,11 +6,14 @@ import runpy
 import sys
 from pathlib import Path
 
+from hdiff.cli.noise import quiet_third_party
+
 BENCH_DIR = Path(__file__).resolve().parents[2] / "benchmarks"
 
 
 def main(argv=None) -> None:
     argv = sys.argv[1:] if argv is None else argv
+    quiet_third_party()
     names = sorted(p.stem for p in BENCH_DIR.glob("*.py"))
     if not argv or argv[0] in {"-h", "--help", "--list"}:
         print(__doc__.strip())
