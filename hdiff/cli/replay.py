@@ -25,6 +25,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from hdiff.tracking.recording import rerun_executable, verify_rrd
@@ -145,13 +146,26 @@ def run_viewer(cmd: list[str]) -> int:
         return 143
     finally:
         signal.signal(signal.SIGTERM, previous)
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGTERM)
+        stop_session(proc)
+
+
+def stop_session(proc: subprocess.Popen, grace: float = 10.0) -> None:
+    """Stop every process of ``proc``'s session: SIGTERM, then SIGKILL after ``grace`` s.
+    The whole group, not only ``proc``: the ``rerun`` launcher can exit and leave the
+    viewer binary it started running (seen once on a loaded machine)."""
+    for sig, wait in ((signal.SIGTERM, grace), (signal.SIGKILL, 5.0)):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        deadline = time.monotonic() + wait
+        while time.monotonic() < deadline:
+            proc.poll()                        # reap the launcher, so it leaves the group
             try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
+                os.killpg(proc.pid, 0)
+            except ProcessLookupError:
+                return
+            time.sleep(0.1)
 
 
 def main(argv: list[str] | None = None) -> int:
