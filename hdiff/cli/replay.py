@@ -133,10 +133,24 @@ def _raise_terminated(_signum, _frame) -> None:
     raise _Terminated
 
 
+STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def _default_stop_signals() -> None:
+    """Default, unblocked SIGINT and SIGTERM: a parent that blocks or ignores them (as
+    one of the test suite's earlier tests leaves its process) must not make this process
+    or the viewer deaf to them; blocked masks and ignored signals survive exec."""
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, signal.SIG_DFL)
+
+
 def run_viewer(cmd: list[str]) -> int:
     """Run ``cmd`` in a session of its own and stop it (and its children) when this
     process gets Ctrl-C or SIGTERM; the exit status: the viewer's, 130 or 143."""
-    proc = subprocess.Popen(cmd, start_new_session=True)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    proc = subprocess.Popen(cmd, start_new_session=True, preexec_fn=_default_stop_signals)
     previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         return proc.wait()

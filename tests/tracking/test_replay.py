@@ -122,9 +122,12 @@ def _bindable(port: int) -> bool:
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_web_viewer_stops_its_server_on_a_signal(rrd: Path, sig: int) -> None:
     port, grpc = _free_port(), _free_port()
+    # started with the signal blocked, as a parent process can leave it (the full suite
+    # did): hdiff-replay must unblock it for itself and its viewer
     proc = subprocess.Popen(
         [sys.executable, "-m", "hdiff.cli.replay", str(rrd), "--web", "--port", str(port),
-         "--grpc-port", str(grpc)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+         "--grpc-port", str(grpc)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        preexec_fn=lambda: signal.pthread_sigmask(signal.SIG_BLOCK, {sig}))
     try:
         deadline = time.monotonic() + 30
         while _bindable(port) and time.monotonic() < deadline and proc.poll() is None:
