@@ -19,10 +19,13 @@ from hdiff.tracking import log_denoising_chain, open_recording
 
 def plan_tasks(planner, conditions: dict[str, np.ndarray], seed: int = 0,
                return_chain: bool = False, sample_steps: int | None = None,
-               eta: float = 0.0, start_step: int | None = None) -> dict[str, Any]:
+               eta: float = 0.0, start_step: int | None = None,
+               upper_steps: int | None = None, upper_eta: float = 1.0) -> dict[str, Any]:
     """Run the upper level (if any) and the lower level on ``conditions``; the lower level
     with ``sample_steps`` denoiser calls (structured DDIM, noise scale ``eta``) or, when
-    None, its full ancestral chain; ``start_step`` truncates the DDIM chain."""
+    None, its full ancestral chain; ``start_step`` truncates the DDIM chain;
+    ``upper_steps`` likewise samples the upper level with that many DDIM calls of noise
+    scale ``upper_eta``."""
     gen = torch.Generator().manual_seed(seed)
     t0 = time.perf_counter()
     extras: dict[str, np.ndarray] = {}
@@ -31,7 +34,12 @@ def plan_tasks(planner, conditions: dict[str, np.ndarray], seed: int = 0,
         if planner.upper is None:
             raise ValueError(f"{planner.name} needs its upper level; train it with hdiff-train "
                              "or pass upper_run=<run id>.")
-        extras["upper"] = planner.upper.to(planner.device).sample(conditions["upper_cond"], gen)
+        top = planner.upper.diffusion.n_steps
+        if upper_steps is not None and not 1 <= upper_steps <= top:
+            raise ValueError(f"planner.upper_steps={upper_steps}, but the upper level has "
+                             f"{top} diffusion steps: choose 1..{top}, or null (full chain).")
+        extras["upper"] = planner.upper.to(planner.device).sample(
+            conditions["upper_cond"], gen, sample_steps=upper_steps, eta=upper_eta)
         keys = planner.task.keys_from_upper(extras["upper"], conditions)
         extras.update({k: np.asarray(v) for k, v in keys.items()})
     out = planner.plan(conditions, keys, gen, return_chain=return_chain,

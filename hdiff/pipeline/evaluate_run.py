@@ -83,17 +83,21 @@ def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks
     task, exp = planner.task, cfg.experiment
     conditions = task.eval_conditions(n_tasks, int(task.cfg.eval.seed))
     sampler = cfg.get("planner") or {}
-    steps = sampler.get("sample_steps")
+    steps, upper_steps = sampler.get("sample_steps"), sampler.get("upper_steps")
     result = plan_tasks(planner, conditions, seed=int(cfg.seed), return_chain=True,
                         sample_steps=None if steps is None else int(steps),
                         eta=float(sampler.get("eta", 0.0)),
-                        start_step=sampler.get("start_step"))
+                        start_step=sampler.get("start_step"),
+                        upper_steps=None if upper_steps is None else int(upper_steps),
+                        upper_eta=float(sampler.get("upper_eta", 1.0)))
     metrics = metrics_of(planner, result, closed_loop=bool(exp.eval.get("closed_loop", False)))
     uri = resolve_tracking_uri(cfg.tracking_uri)
     mlc = client(uri)
     tags = {f"{TAG}task": task.cfg.name, f"{TAG}method": planner.name,
             f"{TAG}seed": str(cfg.seed), f"{TAG}scale": str(exp.name), f"{TAG}role": "eval",
-            f"{TAG}sample_steps": "full" if steps is None else str(steps), **(tags or {})}
+            f"{TAG}sample_steps": "full" if steps is None else str(steps),
+            f"{TAG}upper_steps": "full" if upper_steps is None else str(upper_steps),
+            **(tags or {})}
     if train_run_id is not None:
         parent = get_run(train_run_id, uri)
         experiment_id = parent.info.experiment_id

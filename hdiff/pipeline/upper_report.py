@@ -27,13 +27,15 @@ from hdiff.tracking import log_file, log_metrics
 
 
 def assess_upper(upper, data_dir: Path, n_windows: int = 1000, samples_per_window: int = 4,
-                 seed: int = 0) -> tuple[dict[str, float], dict[str, Any] | None]:
-    """(metrics, calibration) of ``upper`` on held-out windows (see the module docstring)."""
+                 seed: int = 0, sample_steps: int | None = None, eta: float = 1.0
+                 ) -> tuple[dict[str, float], dict[str, Any] | None]:
+    """(metrics, calibration) of ``upper`` on held-out windows (see the module docstring),
+    sampled with its full chain or ``sample_steps`` DDIM calls of noise scale ``eta``."""
     items = sample_items(upper.task.dataset(Path(data_dir), "val"), n_windows, seed)
     n = len(items["upper_cond"])
     cond = np.repeat(items["upper_cond"], samples_per_window, axis=0)
     gen = torch.Generator().manual_seed(seed)
-    flat = upper.sample(cond, gen)
+    flat = upper.sample(cond, gen, sample_steps=sample_steps, eta=eta)
     samples = flat.reshape(n, samples_per_window, *flat.shape[1:])
     return upper.task.upper_report(samples, items)
 

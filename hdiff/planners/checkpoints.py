@@ -12,12 +12,12 @@ zip CRC is not checked).  Files exported before checksums existed have none and 
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from hdiff.checksums import sha256_file
 from hdiff.planners.registry import planner_class
 from hdiff.planners.upper import UpperPlanner
 
@@ -33,7 +33,7 @@ def export(module, path: Path, upper_ref: dict[str, str] | None = None) -> Path:
     torch.save(payload, tmp)
     side = checksum_path(path)
     side_tmp = side.with_suffix(".tmp")
-    side_tmp.write_text(f"{sha256_of(tmp)}  {path.name}\n")
+    side_tmp.write_text(f"{sha256_file(tmp)}  {path.name}\n")
     side_tmp.replace(side)
     tmp.replace(path)  # never leave a half-written model file behind
     return path
@@ -45,21 +45,13 @@ def checksum_path(path: Path) -> Path:
     return path.with_name(path.name + ".sha256")
 
 
-def sha256_of(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def verify(path: Path) -> None:
     """``ValueError`` when ``path`` differs from the checksum recorded beside it."""
     side = checksum_path(path)
     if not side.is_file():
         return
     expected = side.read_text().split()[0]
-    actual = sha256_of(path)
+    actual = sha256_file(path)
     if actual != expected:
         raise ValueError(f"{path} does not match its checksum {side} (sha256 {actual[:12]}..., "
                          f"recorded {expected[:12]}...): the file was damaged or changed after "

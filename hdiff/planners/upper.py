@@ -82,9 +82,13 @@ class UpperPlanner(DiffusionModule):
         return self._log_loss("upper/loss", loss.mean())
 
     @torch.no_grad()
-    def sample(self, upper_cond: np.ndarray, generator: torch.Generator | None = None
-               ) -> np.ndarray:
-        """Upper-level targets in world units, shape (B, *target_shape)."""
+    def sample(self, upper_cond: np.ndarray, generator: torch.Generator | None = None,
+               sample_steps: int | None = None, eta: float = 1.0) -> np.ndarray:
+        """Upper-level targets in world units, shape (B, *target_shape): the full ancestral
+        chain, or with ``sample_steps=k`` DDIM (K = I, noise scale ``eta``) over k strided
+        steps, i.e. k denoiser calls.  η = 1 is DDPM's ancestral step on the strided
+        schedule; η = 0 is deterministic, and on Maze2D puts more waypoints in walls
+        (held-out windows, ``hdiff-bench sampling``)."""
         cond = self.cond_norm(torch.as_tensor(upper_cond, dtype=torch.float32,
                                               device=self.device))
         n = cond.shape[0]
@@ -93,6 +97,7 @@ class UpperPlanner(DiffusionModule):
         net = self.ema.module
         x = self.diffusion.p_sample_loop(lambda x, i: net(x, i, cond), None, n=n,
                                          shape=(length, channels), generator=generator,
-                                         clip=1.0, device=self.device)
+                                         clip=1.0, device=self.device,
+                                         sample_steps=sample_steps, eta=eta)
         world = self.target_norm.inverse(x)
         return world.reshape((n, *self.target_shape)).cpu().numpy()

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import torch
 
+from hdiff.checksums import sha256_file
 from hdiff.cli.replay import main as replay
 from hdiff.planners import checkpoints
 from tests.cli.conftest import cli, common
@@ -32,7 +33,7 @@ def _flip_inside_a_weight_tensor(path: Path, n: int = 1024) -> None:
 
 def test_export_writes_a_checksum_that_load_verifies(trained):
     side = checkpoints.checksum_path(trained["model"])
-    assert side.read_text().split() == [checkpoints.sha256_of(trained["model"]),
+    assert side.read_text().split() == [sha256_file(trained["model"]),
                                         "planner.pt"]
     checkpoints.load(trained["model"])
 

@@ -115,7 +115,8 @@ def test_every_cli_takes_the_common_keys(tmp_path, name, bad, message):
 
 def test_training_prints_no_third_party_noise_and_each_lightning_line_once(trained):
     out = trained["output"].stdout + trained["output"].stderr
-    for noise in ("Adroit", "eval_env", "env_spec is None", "litlogger", "LeafSpec"):
+    for noise in ("Adroit", "eval_env", "env_spec is None", "litlogger", "LeafSpec",
+                  "pybullet build time"):
         assert noise not in out, noise
     assert out.count("GPU available") == 1
     assert out.count("`Trainer.fit` stopped") == 1

@@ -138,19 +138,20 @@ def test_eval_with_another_upper_level_is_a_run_of_its_own(workdir, trained, lon
         cfg = compose("eval", overrides=[
             f"run={lower}", f"upper_run={upper}", "experiment=smoke", "n_tasks=3",
             "closed_loop=false", f"tracking_uri=sqlite:///{workdir / 'mlflow.db'}",
-            f"runs_dir={workdir / 'runs'}", "planner.sample_steps=2"])
+            f"runs_dir={workdir / 'runs'}", "planner.sample_steps=2",
+            "planner.upper_steps=3"])
     out = run_evaluation(cfg)
     mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
     tags = mlc.get_run(out["eval_run_id"]).data.tags
     assert tags["hdiff.lower_run"] == lower and tags["hdiff.upper_run"] == upper
-    assert tags["hdiff.sample_steps"] == "2"
+    assert tags["hdiff.sample_steps"] == "2" and tags["hdiff.upper_steps"] == "3"
     assert "mlflow.parentRunId" not in tags
     assert mlc.get_run(lower).data.tags["hdiff.eval_run"] == trained["hgpmp"]["eval_run_id"]
     used = load_with_upper(lower, cfg).upper.state_dict()
     for ref, same in ((longer_upper, True), (trained["hgpmp"], False)):
         weights = checkpoints.load(Path(workdir / "runs" / ref["upper_run_id"] / "planner.pt"))
         assert all(torch.equal(v, weights.state_dict()[k]) for k, v in used.items()) == same
-    cfg.planner.sample_steps = None
+    cfg.planner.sample_steps = cfg.planner.upper_steps = None
     cfg.run = trained["diffuser"]["train_run_id"]
     with pytest.raises(ValueError, match="has no upper level"):
         run_evaluation(cfg)
@@ -271,10 +272,11 @@ def test_bench_sampling_runs_every_method_at_few_calls(workdir, trained, tmp_pat
     from hdiff.cli.bench import BENCH_DIR
 
     argv = ["sampling", "--experiment", "hdiff", "--task", "maze2d_umaze", "--seed", "0",
+            "--data-dir", str(workdir / "data"), "--upper-windows", "8",
             "--scale", "smoke", "--tracking-uri", f"sqlite:///{workdir / 'mlflow.db'}",
             "--runs-dir", str(workdir / "runs"), "--calls", "full", "2", "1",
             "--n-tasks", "2", "--latency-repeats", "1", "--truncate", "2",
-            "--out", str(tmp_path)]
+            "--upper-calls", "full", "2", "--out", str(tmp_path)]
     old = sys.argv
     sys.argv = [str(BENCH_DIR / "sampling.py"), *argv[1:]]
     try:
@@ -287,12 +289,52 @@ def test_bench_sampling_runs_every_method_at_few_calls(workdir, trained, tmp_pat
     for method in ("diffuser", "diffuser_keycond", "edmp", "hgpmp"):
         assert {(method, "4"), (method, "2"), (method, "1")} <= got   # smoke: 4 steps
     assert ("gp_mean", "0") in got
-    truncated = {r["calls"] for r in rows if r["sampler"] == "ddim from i0=2"}
-    assert truncated == {"2", "1"}                   # hgpmp only, k <= i0
+    truncated = {(r["calls"], r["upper_calls"]) for r in rows
+                 if r["sampler"] == "ddim from i0=2"}
+    assert truncated == {("2", "full"), ("1", "full"), ("2", "2"), ("1", "2")}  # k <= i0
+    uppers = {(r["method"], r["upper_calls"]) for r in rows}
+    assert {("hgpmp", "full"), ("hgpmp", "2"), ("gp_mean", "2"), ("diffuser", "-")} <= uppers
+    assert ("diffuser", "2") not in uppers            # no upper level to sample
     ref = next(r for r in rows if r["method"] == "diffuser" and r["sampler"] == "ancestral")
     assert float(ref["speedup_batch1"]) == 1.0
     assert (tmp_path / "sampling.png").stat().st_size > 10_000
     mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
     exp = mlc.get_experiment_by_name("hdiff-bench")
     run = mlc.search_runs([exp.experiment_id])[0]
-    assert "sampling/hgpmp/k1/success_rate" in run.data.metrics
+    for name in ("sampling/hgpmp/k1/success_rate", "sampling/hgpmp/k1/upper2/batch1_s",
+                 "sampling/hgpmp/k1/i0_2/upper2/success_rate",
+                 "upper_heldout/k2/eta0/waypoint_collision_rate",
+                 "upper_heldout/full/pos_error"):
+        assert name in run.data.metrics
+    heldout = (tmp_path / "upper_heldout.md").read_text()
+    assert "| full | — |" in heldout and "| 2 | 0.0 |" in heldout and "| 2 | 1.0 |" in heldout
+
+
+def test_upper_level_samples_with_the_requested_number_of_calls(workdir, trained):
+    """``upper_steps=k``: the upper denoiser runs k times (DDIM), and the keys it yields
+    are used by the lower level; None: its full chain (smoke: 4 steps)."""
+    from omegaconf import OmegaConf
+
+    from hdiff.pipeline.evaluate import plan_tasks
+    from hdiff.pipeline.evaluate_run import load_with_upper
+
+    cfg = OmegaConf.create({"runs_dir": str(workdir / "runs"),
+                            "tracking_uri": f"sqlite:///{workdir / 'mlflow.db'}",
+                            "upper_run": None,
+                            "expect_task": "maze2d_umaze"})
+    planner = load_with_upper(trained["hgpmp"]["train_run_id"], cfg)
+    conditions = {k: v[:3] for k, v in planner.task.eval_conditions(3).items()}
+    calls = []
+    net = planner.upper.ema.module
+    handle = net.register_forward_hook(lambda *_: calls.append(1))
+    try:
+        full = plan_tasks(planner, conditions, sample_steps=1)
+        n_full, calls[:] = len(calls), []
+        few = plan_tasks(planner, conditions, sample_steps=1, upper_steps=2)
+    finally:
+        handle.remove()
+    assert n_full == planner.upper.diffusion.n_steps and len(calls) == 2
+    assert few["plans"]["waypoints"].shape == full["plans"]["waypoints"].shape
+    assert not np.allclose(few["plans"]["waypoints"], full["plans"]["waypoints"])
+    with pytest.raises(ValueError, match="planner.upper_steps=99.*choose 1"):
+        plan_tasks(planner, conditions, upper_steps=99)

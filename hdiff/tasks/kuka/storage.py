@@ -22,7 +22,6 @@ package versions and the sha256 of ``demos.npz``, which is verified on every loa
 
 from __future__ import annotations
 
-import hashlib
 import json
 import platform
 from importlib import metadata
@@ -31,17 +30,11 @@ from typing import Any
 
 import numpy as np
 
+from hdiff.checksums import sha256_file
+
 FORMAT = "hdiff-kuka-npz-v1"
 ARRAYS = ("joints", "block_poses", "flags", "grasp_block", "release_block", "grasp_t",
           "release_t", "final_poses", "attempt")
-
-
-def sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def versions() -> dict[str, str]:
@@ -62,7 +55,7 @@ def write(path: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Pa
         raise ValueError(f"dataset arrays {sorted(missing)} missing; pass all of {ARRAYS}")
     npz = path / "demos.npz"
     np.savez(npz, **{k: arrays[k] for k in ARRAYS})
-    meta = {**meta, "format": FORMAT, "sha256": sha256(npz), "versions": versions()}
+    meta = {**meta, "format": FORMAT, "sha256": sha256_file(npz), "versions": versions()}
     (path / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
     return path
 
@@ -82,7 +75,7 @@ def read(path: Path, name: str, command: str) -> tuple[dict[str, np.ndarray], di
         raise ValueError(f"{path} holds format {meta.get('format')!r} for task "
                          f"{meta.get('task')!r}, expected {FORMAT!r} for {name!r}; point "
                          f"data_dir elsewhere or rebuild with: {command}")
-    if sha256(npz) != meta.get("sha256"):
+    if sha256_file(npz) != meta.get("sha256"):
         raise ValueError(f"{npz} does not match the sha256 in meta.json (corrupt or edited); "
                          f"rebuild with: {command}")
     with np.load(npz) as z:
