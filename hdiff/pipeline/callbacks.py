@@ -115,6 +115,7 @@ class LastCheckpoint(L.Callback):
         self.path = Path(dirpath).resolve() / "last.ckpt"
         self.every = int(every)
         self.resume_hint = resume_hint
+        self._saved_at: int | None = None
 
     def _save(self, trainer: L.Trainer) -> None:
         tmp = self.path.with_suffix(".tmp")
@@ -123,9 +124,14 @@ class LastCheckpoint(L.Callback):
         trainer.save_checkpoint(tmp, weights_only=False)  # every DDP rank; rank 0 writes
         if trainer.is_global_zero:
             tmp.replace(self.path)
+        self._saved_at = trainer.global_step
 
-    def on_train_batch_end(self, trainer, *_args) -> None:
-        if self.every > 0 and trainer.global_step % self.every == 0:
+    def on_train_batch_start(self, trainer, *_args) -> None:
+        """Step k's checkpoint is written when batch k starts, after Lightning has logged
+        step k − 1's metrics (it logs after ``on_train_batch_end``): a kill right after
+        the save then loses no metric that the resumed run would not log again."""
+        step = trainer.global_step
+        if self.every > 0 and step > 0 and step % self.every == 0 and step != self._saved_at:
             self._save(trainer)
 
     def on_exception(self, trainer, _module, exception: BaseException) -> None:

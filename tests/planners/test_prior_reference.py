@@ -163,7 +163,7 @@ def test_assess_upper_recovers_a_known_error_scale(setup, monkeypatch):
         def __init__(self):
             self.task = task
 
-        def sample(self, cond, gen):
+        def sample(self, cond, gen, sample_steps=None, eta=1.0):
             true = np.repeat(items["upper_target"], s, axis=0)
             assert np.array_equal(cond, np.repeat(items["upper_cond"], s, axis=0))
             return true + rng.normal(size=true.shape) * sigma
