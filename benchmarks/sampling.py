@@ -44,20 +44,28 @@ from hdiff.tracking import client, get_or_create_experiment, log_file, log_metri
 CALLS = ("full", "32", "16", "8", "4", "2", "1")
 
 
+def batch1_seconds(planner, one, repeats: int, seed: int, **sampler) -> float:
+    """The fastest of ``repeats`` batch-1 plans, after one warm-up."""
+    lat = [plan_tasks(planner, one, seed=seed, **sampler)["seconds_per_plan"]
+           for _ in range(repeats + 1)]
+    return float(np.min(lat[1:]))
+
+
 def measure(planner, conditions, one, k: int | None, repeats: int, seed: int,
             start: int | None = None, upper: int | None = None, upper_eta: float = 1.0
             ) -> dict:
-    def run(cond):
-        return plan_tasks(planner, cond, seed=seed, sample_steps=k, start_step=start,
-                          upper_steps=upper, upper_eta=upper_eta)
-
-    result = run(conditions)
+    """Scores at batch ``len(conditions)`` (with plan − ξ rms and start error where the
+    task reports them: what the network adds over its prior) and both timings."""
+    sampler = {"sample_steps": k, "start_step": start, "upper_steps": upper,
+               "upper_eta": upper_eta}
+    result = plan_tasks(planner, conditions, seed=seed, **sampler)
     scores = planner.task.score(result["plans"], closed_loop=False)
-    lat = [run(one)["seconds_per_plan"] for _ in range(repeats + 1)][1:]   # first: warm-up
     return {"success_rate": scores["success_rate"], "velocity_mae": scores.get("velocity_mae"),
             "roughness": scores["roughness"],
             "key_in_wall": scores.get("waypoint_collision_rate"),
-            "batch1_s": float(np.min(lat)),
+            "prior_rms": scores.get("plan_prior_rms"),
+            "start_error": scores.get("start_error"),
+            "batch1_s": batch1_seconds(planner, one, repeats, seed, **sampler),
             "batchn_s": float(result["seconds_per_plan"])}
 
 
@@ -201,11 +209,11 @@ def main(argv=None) -> None:
         if planner.needs_upper and heldout is None and args.upper_windows > 0:
             heldout = upper_heldout(planner.upper, args)
     ref = next(r for r in rows if r["method"] == "diffuser" and r["sampler"] == "ancestral")
-    again = measure(reference, conditions, one, None, args.latency_repeats, int(args.seed))
+    again = batch1_seconds(reference, one, args.latency_repeats, int(args.seed))
     print(f"Diffuser's full chain at batch 1: {ref['batch1_s'] * 1e3:.1f} ms first, "
-          f"{again['batch1_s'] * 1e3:.1f} ms at the end of the run", flush=True)
-    ref["batch1_first_s"], ref["batch1_last_s"] = ref["batch1_s"], again["batch1_s"]
-    ref["batch1_s"] = min(ref["batch1_s"], again["batch1_s"])
+          f"{again * 1e3:.1f} ms at the end of the run", flush=True)
+    ref["batch1_first_s"], ref["batch1_last_s"] = ref["batch1_s"], again
+    ref["batch1_s"] = min(ref["batch1_s"], again)
     for r in rows:
         r["speedup_batch1"] = ref["batch1_s"] / r["batch1_s"]
         r["speedup_batchn"] = ref["batchn_s"] / r["batchn_s"]
@@ -249,7 +257,8 @@ def write(rows: list[dict], heldout: list[dict], args, ref: dict, uri: str) -> N
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     keys = ["method", "calls", "sampler", "upper_calls", "success_rate", "velocity_mae",
-            "roughness", "key_in_wall", "batch1_s", "batchn_s", "speedup_batch1",
+            "roughness", "key_in_wall", "prior_rms", "start_error", "batch1_s", "batchn_s",
+            "speedup_batch1",
             "speedup_batchn"]
     with (out / "sampling.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys)
@@ -266,17 +275,23 @@ def write(rows: list[dict], heldout: list[dict], args, ref: dict, uri: str) -> N
              f"{ref['batchn_s'] * 1e3:.1f} ms at batch {args.n_tasks}) / "
              "this row's time, same run; times include the upper level, sampled with "
              "'Upper calls' calls (full: its ancestral chain; k: DDIM). 'Key in wall': "
-             "plans whose upper-level waypoints touch a wall.", "",
+             "plans whose upper-level waypoints touch a wall. 'Plan − ξ rms': the plans' rms "
+             "distance from their GP mean (what the network adds over gp_mean); 'Start "
+             "error': distance of the first state from the task's start.", "",
              "| Method | Calls | Sampler | Upper calls | Success | Velocity MAE | AR | "
-             f"Key in wall | ms/plan, batch 1 | speed-up | ms/plan, batch {args.n_tasks} | "
-             "speed-up |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "Key in wall | Plan − ξ rms | Start error | ms/plan, batch 1 | speed-up | "
+             f"ms/plan, batch {args.n_tasks} | speed-up |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+
+    def cell(value, fmt: str) -> str:
+        return "—" if value is None else format(value, fmt)
+
     for r in rows:
-        vel = "—" if r["velocity_mae"] is None else f"{r['velocity_mae']:.3f}"
-        wall = "—" if r["key_in_wall"] is None else f"{r['key_in_wall']:.2f}"
         lines.append(f"| {method_label(r['method'])} | {r['calls']} | {r['sampler']} | "
-                     f"{r['upper_calls']} | {r['success_rate']:.2f} | {vel} | "
-                     f"{r['roughness']:.4f} | {wall} | "
+                     f"{r['upper_calls']} | {r['success_rate']:.2f} | "
+                     f"{cell(r['velocity_mae'], '.3f')} | {r['roughness']:.4f} | "
+                     f"{cell(r['key_in_wall'], '.2f')} | {cell(r['prior_rms'], '.3f')} | "
+                     f"{cell(r['start_error'], '.2g')} | "
                      f"{r['batch1_s'] * 1e3:.1f} | {r['speedup_batch1']:.1f}× | "
                      f"{r['batchn_s'] * 1e3:.2f} | {r['speedup_batchn']:.1f}× |")
     (out / "sampling.md").write_text("\n".join(lines) + "\n")

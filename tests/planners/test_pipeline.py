@@ -295,6 +295,9 @@ def test_bench_sampling_runs_every_method_at_few_calls(workdir, trained, tmp_pat
     uppers = {(r["method"], r["upper_calls"]) for r in rows}
     assert {("hgpmp", "full"), ("hgpmp", "2"), ("gp_mean", "2"), ("diffuser", "-")} <= uppers
     assert ("diffuser", "2") not in uppers            # no upper level to sample
+    prior_rms = {r["method"]: r["prior_rms"] for r in rows}
+    assert float(prior_rms["hgpmp"]) >= 0 and float(prior_rms["gp_mean"]) == 0.0
+    assert prior_rms["diffuser"] == ""                # no GP mean to compare with
     ref = next(r for r in rows if r["method"] == "diffuser" and r["sampler"] == "ancestral")
     assert float(ref["speedup_batch1"]) == 1.0
     assert (tmp_path / "sampling.png").stat().st_size > 10_000
