@@ -2,7 +2,8 @@
 
 Outputs (in ``out_dir``): ``table1``, ``diagnostics``, ``closed_loop`` (Maze2D runs
 evaluated in closed loop), ``executed`` (KUKA: geometric and executed success),
-``table2``, ``ablations`` and ``missing`` as ``.md`` and ``.tex``;
+``kuka_reach`` (KUKA: flag timing or motion, from the plans), ``table2``, ``ablations``
+and ``missing`` as ``.md`` and ``.tex``;
 ``runs.csv`` (one row per finished job, :mod:`analysis.export`), and with ``plans_dir``
 every job's ``plans.npz``;
 ``training_efficiency.png/.pdf`` with the plotted numbers in ``training_efficiency.csv``;
@@ -37,6 +38,7 @@ from analysis.runs import Job, RunSet, describe_runs, seed_key
 from analysis.table_closed_loop import closed_loop_table, has_closed_loop
 from analysis.table_diagnostics import diagnostics_table
 from analysis.table_executed import executed_table, has_executed
+from analysis.table_kuka_reach import reach_table
 from analysis.table_success import success_table
 from analysis.table_velocity import per_plan_velocity_mae, velocity_table
 from analysis.tables import Table
@@ -96,6 +98,20 @@ def _velocity_per_plan(runs: RunSet, cache: Path, report: Report) -> dict:
                                 f"{jobs[0].method}: {err}")
             continue
         out[jobs[0].eval_run_id] = per_plan_velocity_mae(plans)
+    return out
+
+
+def _kuka_plans(runs: RunSet, cache: Path, report: Report) -> dict:
+    """The plans of every finished KUKA job, keyed by evaluation run id."""
+    out = {}
+    for (task, method, seed), job in runs.finished_cells().items():
+        if task_family(task) != "kuka":
+            continue
+        try:
+            out[job.eval_run_id] = load_plans(runs.tracking_uri, job.eval_run_id, cache)
+        except (FileNotFoundError, ValueError) as err:
+            report.notes.append(f"KUKA reach table: no plans for {task}/{method}/s{seed}: "
+                                f"{err}")
     return out
 
 
@@ -170,6 +186,7 @@ def build_report(runs: RunSet, out_dir: str | Path, what: Sequence[str] = PARTS,
                 _table(report, closed_loop_table(runs))
             if has_executed(runs):
                 _table(report, executed_table(runs))
+                _table(report, reach_table(runs, _kuka_plans(runs, cache, report)))
         if "table2" in parts:
             if any(task_family(t) == "maze2d" for t in runs.tasks):
                 _table(report, velocity_table(runs, _velocity_per_plan(runs, cache, report)))

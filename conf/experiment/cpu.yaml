@@ -12,6 +12,7 @@ key_encoder: {hidden: 128, out_dim: 64}
 upper:
   steps: 10000
   batch_size: 128
+  lr: null         # null: experiment.lr
   n_steps: 32
   net: {kind: key_mlp, hidden: 256, n_blocks: 3}   # hdiff/nets/keynets.py (or kind: temporal_unet)
   cond_dim: 64

@@ -11,6 +11,7 @@ key_encoder: {hidden: 128, out_dim: 64}
 upper:
   steps: 100000
   batch_size: 128
+  lr: null         # null: experiment.lr
   n_steps: 64
   net: {kind: key_transformer, width: 128, n_layers: 4, n_heads: 4}   # hdiff/nets/keynets.py (or kind: temporal_unet)
   cond_dim: 64

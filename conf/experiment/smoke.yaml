@@ -11,6 +11,7 @@ key_encoder: {hidden: 32, out_dim: 16}
 upper:
   steps: 4
   batch_size: 8
+  lr: null         # null: experiment.lr
   n_steps: 4
   net: {kind: key_mlp, hidden: 32, n_blocks: 1}   # hdiff/nets/keynets.py (or kind: temporal_unet)
   cond_dim: 16

@@ -38,6 +38,11 @@ def validate(cfg: DictConfig) -> None:
             raise ValueError(f"method.gp.qc must be 'auto' or positive, got {gp.qc}.")
     if int(cfg.experiment.steps) < 1:
         raise ValueError(f"experiment.steps must be >= 1, got {cfg.experiment.steps}.")
+    for key, lr in (("experiment.lr", cfg.experiment.lr),
+                    ("experiment.upper.lr", cfg.experiment.upper.get("lr"))):
+        if lr is not None and not float(lr) > 0:
+            raise ValueError(f"{key} must be > 0, got {lr}"
+                             + (" (null: experiment.lr)." if "upper" in key else "."))
     ev = cfg.experiment.eval
     if int(ev.final_tasks) < 0:
         raise ValueError(f"experiment.eval.final_tasks must be >= 0 (0: no final evaluation), "
@@ -77,11 +82,12 @@ def lower_config(cfg: DictConfig, stats: dict[str, Any]) -> dict[str, Any]:
 
 def upper_config(cfg: DictConfig, stats: dict[str, Any]) -> dict[str, Any]:
     up = cfg.experiment.upper
+    lr = cfg.experiment.lr if up.get("lr") is None else up.lr
     return {
         "task": _container(cfg.task),
         "model": {"net": _container(up.net), "n_steps": int(up.n_steps),
                   "cond_dim": int(up.cond_dim), "cond_hidden": int(up.cond_hidden),
                   "prediction": "eps"},
-        "optim": {"lr": float(cfg.experiment.lr), "ema": _container(cfg.experiment.ema)},
+        "optim": {"lr": float(lr), "ema": _container(cfg.experiment.ema)},
         "stats": stats, "seed": int(cfg.seed),
     }

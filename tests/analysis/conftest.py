@@ -71,9 +71,16 @@ def kuka_plans() -> dict[str, np.ndarray]:
     blocks[..., :3] = rng.uniform(-0.5, 0.5, (2, 3, 3))
     blocks[..., 2] = 0.02
     blocks[..., 6] = 1.0
+    g, p = np.array([[0.5, 0, 0.1]] * 2), np.array([[0, 0.5, 0.2]] * 2)
+    ee = np.zeros((2, 8, 3))
+    ee[0, 2], ee[0, 5] = g[0], p[0]   # plan 0: at g when its flag rises, at p when it falls
+    ee[1, 1], ee[1, 6] = g[1], p[1]   # plan 1: passes g and p, but not at its flag times
     return {"joints": rng.normal(0, 0.3, (2, 8, 7)).astype(np.float32),
             "flags": np.zeros((2, 8), np.float32), "blocks": blocks,
             "grasp_block": np.array([0, 1]), "release_block": np.array([2, 0]),
+            "ee": ee.astype(np.float32), "grasp_point": g, "place_point": p,
+            "grasp_t": np.array([2, 3]), "release_t": np.array([5, 5]),
+            "grasp_tol": np.array(0.025), "place_tol": np.array(0.025),
             "success": np.array([True, False])}
 
 

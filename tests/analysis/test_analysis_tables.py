@@ -11,10 +11,11 @@ from analysis.missing import missing_table
 from analysis.runs import load_runs
 from analysis.table_closed_loop import closed_loop_table, has_closed_loop
 from analysis.table_executed import executed_table, has_executed
+from analysis.table_kuka_reach import reach_stats, reach_table
 from analysis.table_success import success_table
 from analysis.table_velocity import per_plan_velocity_mae, velocity_table
 from analysis.tables import MISSING, latex_escape
-from tests.analysis.conftest import maze_plans
+from tests.analysis.conftest import kuka_plans, maze_plans
 
 T975 = {1: 12.706204736174698, 2: 4.302652729911275}
 
@@ -180,3 +181,33 @@ def test_executed_table_has_both_success_columns(t1, store):
     assert d["Per seed (geometric / executed, k)"] == "s0: 30 / 15, s1: 34 / 17"
     h = row(table, "KUKA stacking", "Hierarchical GPMP")   # one finished seed: Wilson
     assert h["Executed success"].startswith("0.350 [") and h["Seeds done"] == "1/3"
+
+
+def test_reach_separates_flag_timing_from_motion():
+    plans = kuka_plans()   # plan 0 meets g and p at its flags; plan 1 passes both elsewhere
+    st = reach_stats(plans)
+    assert (st["geometric"], st["grasp_at_flag"], st["place_at_flag"]) == (0.5, 0.5, 0.5)
+    assert (st["grasp_reached"], st["place_reached"], st["best_timed"]) == (1.0, 1.0, 1.0)
+    assert st["closest_grasp_cm"] == pytest.approx(0.0, abs=1e-5)
+    d0, d1 = 0.0, 100 * math.dist(plans["ee"][1, 3], plans["grasp_point"][1])
+    assert st["grasp_miss_cm"] == pytest.approx((d0 + d1) / 2, rel=1e-5)
+    late = dict(plans, ee=plans["ee"][:, ::-1].copy())   # p before g: no order works
+    st = reach_stats(late)
+    assert st["grasp_reached"] == st["place_reached"] == 1.0 and st["best_timed"] == 0.0
+    near = dict(plans, ee=plans["ee"] + [0.0, 0.0, 0.024])   # inside the 2.5 cm tolerance
+    assert reach_stats(near)["best_timed"] == 1.0
+    far = dict(plans, ee=plans["ee"] + [0.0, 0.0, 0.026])
+    assert reach_stats(far)["grasp_reached"] == reach_stats(far)["best_timed"] == 0.0
+
+
+def test_reach_table_from_the_plans_of_each_seed(t1, tmp_path):
+    from analysis.report import Report, _kuka_plans
+
+    report = Report(tmp_path)
+    table = reach_table(t1, _kuka_plans(t1, tmp_path, report))
+    d = row(table, "KUKA stacking", "Diffuser")   # seed 1 logged no plans: seed 0 only
+    assert d["Seeds"] == "1" and d["Geometric"] == "50.0 %"
+    assert d["Grasp reached"] == "100.0 %" and d["Best-timed flags"] == "100.0 %"
+    assert d["Per seed (geometric / best-timed, %)"] == "s0: 50 / 100"
+    assert any("no plans for kuka_stack/diffuser/s1" in n for n in report.notes)
+    assert {r[0] for r in table.rows} == {"KUKA stacking"}

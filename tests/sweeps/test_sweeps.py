@@ -15,6 +15,7 @@ from mlflow import MlflowClient
 from omegaconf import OmegaConf
 
 from hdiff.cli import CONF_DIR
+from hdiff.pipeline.config import lower_config, upper_config, validate
 from hdiff.pipeline.sweep import launch_grid
 
 SWEEPS = CONF_DIR.parent / "sweeps"
@@ -45,6 +46,30 @@ def test_every_job_composes(name, scale):
             cfg = compose("train", overrides=[*overrides, f"experiment={scale}"])
             assert cfg.sweep == name and cfg.resume is True
             assert cfg.experiment.name == scale
+
+
+def test_kuka_cpu_protocol_changes_every_lower_level_and_no_upper_level():
+    """conf/experiment_task/cpu_kuka_stack.yaml: 8000 steps at lr 1e-3 for every method's
+    lower level on KUKA; the upper level keeps cpu.yaml's lr, so its trained runs (and
+    calibration) are shared with the 4000-step protocol; experiment.upper.lr overrides it."""
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        maze = compose("train", overrides=["task=maze2d_umaze", "experiment=cpu"])
+        for method in ("diffuser", "diffuser_keycond", "edmp", "hgpmp", "gp_mean"):
+            cfg = compose("train", overrides=["task=kuka_stack", f"method={method}",
+                                              "experiment=cpu"])
+            validate(cfg)
+            assert (cfg.experiment.steps, cfg.experiment.lr) == (8000, 1e-3)
+            assert lower_config(cfg, {})["optim"]["lr"] == 1e-3
+            assert upper_config(cfg, {})["optim"] == upper_config(maze, {})["optim"]
+        assert cfg.experiment.upper == {**maze.experiment.upper, "lr": 2e-4}
+        assert upper_config(maze, {})["optim"]["lr"] == maze.experiment.lr  # null: lr
+        cfg = compose("train", overrides=["task=kuka_stack", "experiment=cpu",
+                                          "experiment.upper.lr=5e-4"])
+        assert upper_config(cfg, {})["optim"]["lr"] == 5e-4
+        for bad in ("experiment.upper.lr=0", "experiment.lr=-1"):
+            cfg = compose("train", overrides=["task=kuka_stack", "experiment=cpu", bad])
+            with pytest.raises(ValueError, match=bad.split("=")[0] + " must be > 0"):
+                validate(cfg)
 
 
 def launch(workdir: Path, name: str, *overrides: str, n_jobs: int = 0) -> str:
