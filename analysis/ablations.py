@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from analysis.paper import method_label, order_methods, order_tasks, task_family, task_label
-from analysis.runs import Job, RunSet, seed_key
+from analysis.runs import Job, RunSet, newest_by, seed_key
 from analysis.stats import mean_estimate, success_estimate
 from analysis.tables import MISSING, Table, format_estimate
 
@@ -60,11 +60,7 @@ def _value_key(value: str | None) -> tuple[int, float, str]:
 
 
 def _per_seed(jobs: list[Job]) -> list[Job]:
-    best: dict[str, Job] = {}
-    for job in jobs:
-        old = best.get(job.seed)
-        if old is None or (job.finished, job.start_time) > (old.finished, old.start_time):
-            best[job.seed] = job
+    best = newest_by(jobs, lambda j: j.seed)
     return [best[s] for s in sorted(best, key=seed_key)]
 
 

@@ -14,7 +14,7 @@ import csv
 import shutil
 from pathlib import Path
 
-from analysis.runs import RunSet, seed_key
+from analysis.runs import RunSet, newest_by, seed_key
 from hdiff.tracking import TAG, download_artifact
 
 #: CSV column → final-evaluation metric
@@ -67,9 +67,11 @@ def write_rows(runs: RunSet, path: Path) -> Path:
 def export_plans(runs: RunSet, plans_dir: Path, cache: Path
                  ) -> tuple[list[Path], list[str]]:
     """Copy every finished job's ``plans.npz`` under ``plans_dir`` (module docstring);
-    returns the copies and a note per job whose evaluation has no plans."""
+    where several finished jobs share a file name, the newest one's (the one the tables
+    use). Returns the copies and a note per job whose evaluation has no plans."""
     paths, notes = [], []
-    for job in _jobs(runs):
+    jobs = newest_by(_jobs(runs), lambda j: (j.task, j.method, _ablation(j), j.seed))
+    for job in jobs.values():
         try:
             src = download_artifact(job.eval_run_id, "plans.npz",
                                     Path(cache) / job.eval_run_id, runs.tracking_uri)

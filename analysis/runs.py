@@ -13,7 +13,7 @@ given explicitly (or by the sweep parent's params ``sweep.params.task`` / ``.met
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Hashable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -100,6 +100,16 @@ class Job:
         return "training (RUNNING)" if state == "RUNNING" else f"training {state}"
 
 
+def newest_by(jobs: Iterable[Job], key: Callable[[Job], Hashable]) -> dict[Hashable, Job]:
+    """Per ``key(job)``, the job every table uses: a finished one first, then the newest."""
+    best: dict[Hashable, Job] = {}
+    for job in jobs:
+        old = best.get(k := key(job))
+        if old is None or (job.finished, job.start_time) > (old.finished, old.start_time):
+            best[k] = job
+    return best
+
+
 @dataclass
 class RunSet:
     """The jobs of a sweep or an experiment, and the grid they should fill."""
@@ -119,13 +129,7 @@ class RunSet:
     def cells(self) -> dict[tuple[str, str, str], Job]:
         """One job per (task, method, seed) of the grid: a finished one first, then the
         newest."""
-        best: dict[tuple[str, str, str], Job] = {}
-        for job in filter(self.in_grid, self.jobs):
-            key = (job.task, job.method, job.seed)
-            old = best.get(key)
-            if old is None or (job.finished, job.start_time) > (old.finished, old.start_time):
-                best[key] = job
-        return best
+        return newest_by(filter(self.in_grid, self.jobs), lambda j: (j.task, j.method, j.seed))
 
     def duplicate_notes(self) -> list[str]:
         """A note per grid cell that several runs claim, naming the one the tables use."""

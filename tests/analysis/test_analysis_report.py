@@ -137,3 +137,32 @@ def test_cli_errors_exit_with_message(store, tmp_path):
               "--what", "table1", "--log-to-parent"])
     with pytest.raises(SystemExit, match="no training or evaluation runs"):
         main(["--sweep", "t1", "--scale", "paper", "--tracking-uri", store.uri])
+
+
+def test_export_takes_the_newest_finished_job_of_a_cell(tmp_path, monkeypatch):
+    """Two finished runs of one (task, method, seed) cell, e.g. a re-run at a new protocol:
+    the exported plans are the newer run's, the one the tables use, whatever the order."""
+    from types import SimpleNamespace
+
+    import analysis.export as export
+    from analysis.runs import Job, RunSet
+
+    def run(run_id, start, status="FINISHED"):
+        info = SimpleNamespace(run_id=run_id, start_time=start, status=status)
+        return SimpleNamespace(info=info, data=SimpleNamespace(tags={}, params={}))
+
+    files = {}
+    for rid in ("old", "new", "newer_failed"):
+        files[rid] = tmp_path / f"{rid}.npz"
+        np.savez(files[rid], who=np.array(rid))
+    monkeypatch.setattr(export, "download_artifact", lambda rid, *_a: files[rid])
+    jobs = [Job("kuka_stack", "hgpmp", "0", "cpu", run("t2", 2), run("new", 2)),
+            Job("kuka_stack", "hgpmp", "0", "cpu", run("t1", 1), run("old", 1)),
+            Job("kuka_stack", "hgpmp", "0", "cpu", run("t3", 3), run("newer_failed", 3,
+                                                                     "FAILED"))]
+    for order in (jobs, jobs[::-1]):
+        runs = RunSet("sqlite://", "test", order, ["kuka_stack"], ["hgpmp"], ["0"])
+        assert runs.finished_cells()[("kuka_stack", "hgpmp", "0")].eval_run_id == "new"
+        paths, notes = export.export_plans(runs, tmp_path / "plans", tmp_path / "cache")
+        assert paths == [tmp_path / "plans" / "kuka_stack" / "hgpmp" / "seed0.npz"]
+        assert str(np.load(paths[0])["who"]) == "new" and notes == []
