@@ -1,9 +1,10 @@
 """KUKA: does a plan miss because of its flag timing or because of its motion?
 
 From each final evaluation's ``plans.npz`` (tool path ``ee`` (B, H, 3), targets g and p,
-scored flag times t_g and t_r), with d_g(t) = ‖ee_t − g‖ and d_p(t) = ‖ee_t − p‖:
+and the scorer's per-plan ``grasp_ok``, ``place_ok`` and ``grasp_dist`` at the scored flag
+times), with d_g(t) = ‖ee_t − g‖ and d_p(t) = ‖ee_t − p‖:
 
-- *grasp at flag*: d_g(t_g) < grasp_tol, the first half of the geometric criterion;
+- *grasp at flag* / *place at flag*: the two halves of the geometric criterion;
 - *grasp reached*: min_t d_g(t) < grasp_tol, at any step;
 - *place reached*: min_t d_p(t) < place_tol;
 - *best-timed flags*: some t1 < t2 with d_g(t1) < grasp_tol and d_p(t2) < place_tol, the
@@ -21,7 +22,7 @@ import numpy as np
 
 from analysis.paper import method_label, task_family, task_label
 from analysis.runs import RunSet, seed_key
-from analysis.tables import MISSING, Table
+from analysis.tables import Table
 
 STATS = ("geometric", "grasp_at_flag", "grasp_reached", "place_at_flag", "place_reached",
          "best_timed", "grasp_miss_cm", "closest_grasp_cm")
@@ -36,18 +37,15 @@ def reach_stats(plans: Mapping[str, np.ndarray]) -> dict[str, float]:
     d_g = np.linalg.norm(ee - np.asarray(plans["grasp_point"], float)[:, None], axis=-1)
     d_p = np.linalg.norm(ee - np.asarray(plans["place_point"], float)[:, None], axis=-1)
     hit_g, hit_p = d_g < float(plans["grasp_tol"]), d_p < float(plans["place_tol"])
-    rows = np.arange(len(ee))
-    t = np.arange(ee.shape[1])
     first_g = np.where(hit_g.any(1), hit_g.argmax(1), ee.shape[1])
-    best = (hit_p & (t[None] > first_g[:, None])).any(1)
-    at_g, at_p = d_g[rows, plans["grasp_t"]], d_p[rows, plans["release_t"]]
+    best = (hit_p & (np.arange(ee.shape[1])[None] > first_g[:, None])).any(1)
     return {"geometric": float(np.mean(plans["success"])),
-            "grasp_at_flag": float(np.mean(at_g < float(plans["grasp_tol"]))),
+            "grasp_at_flag": float(np.mean(plans["grasp_ok"])),
             "grasp_reached": float(hit_g.any(1).mean()),
-            "place_at_flag": float(np.mean(at_p < float(plans["place_tol"]))),
+            "place_at_flag": float(np.mean(plans["place_ok"])),
             "place_reached": float(hit_p.any(1).mean()),
             "best_timed": float(best.mean()),
-            "grasp_miss_cm": float(np.median(at_g) * 100),
+            "grasp_miss_cm": float(np.median(plans["grasp_dist"]) * 100),
             "closest_grasp_cm": float(np.median(d_g.min(1)) * 100)}
 
 
@@ -68,7 +66,7 @@ def reach_table(runs: RunSet, plans: Mapping[str, Mapping[str, np.ndarray]]) -> 
                               f"{100 * p['best_timed']:.0f}" for j, p in zip(jobs, per,
                                                                              strict=True))
             rows.append([task_label(task), method_label(method), str(len(jobs)),
-                         *(f"{100 * mean[k]:.1f} %" for k in STATS[:6]), seeds or MISSING,
+                         *(f"{100 * mean[k]:.1f} %" for k in STATS[:6]), seeds,
                          f"{mean['grasp_miss_cm']:.1f} cm", f"{mean['closest_grasp_cm']:.1f} cm"])
             records.append({"task": task, "method": method, "per_seed": per, **mean})
     notes = ["Grasp/place at flag: the tool within tolerance of the grasp/place point at the "

@@ -41,8 +41,7 @@ def validate(cfg: DictConfig) -> None:
     for key, lr in (("experiment.lr", cfg.experiment.lr),
                     ("experiment.upper.lr", cfg.experiment.upper.get("lr"))):
         if lr is not None and not float(lr) > 0:
-            raise ValueError(f"{key} must be > 0, got {lr}"
-                             + (" (null: experiment.lr)." if "upper" in key else "."))
+            raise ValueError(f"{key} must be > 0, got {lr}.")
     ev = cfg.experiment.eval
     if int(ev.final_tasks) < 0:
         raise ValueError(f"experiment.eval.final_tasks must be >= 0 (0: no final evaluation), "

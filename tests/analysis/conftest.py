@@ -80,6 +80,8 @@ def kuka_plans() -> dict[str, np.ndarray]:
             "grasp_block": np.array([0, 1]), "release_block": np.array([2, 0]),
             "ee": ee.astype(np.float32), "grasp_point": g, "place_point": p,
             "grasp_t": np.array([2, 3]), "release_t": np.array([5, 5]),
+            "grasp_ok": np.array([True, False]), "place_ok": np.array([True, False]),
+            "grasp_dist": np.linalg.norm(ee[[0, 1], [2, 3]] - g, axis=-1).astype(np.float32),
             "grasp_tol": np.array(0.025), "place_tol": np.array(0.025),
             "success": np.array([True, False])}
 
