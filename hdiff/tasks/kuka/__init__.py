@@ -61,8 +61,11 @@ def score(plans: dict[str, np.ndarray], executed: bool = False) -> dict[str, flo
     ``success_rate`` (with the plan's snapped ``flags``), ``grasp_rate``, ``place_rate``,
     ``success_rate_raw`` (the planner's raw thresholded flags, when the plans carry
     ``raw_flags``), ``key_fallback_rate``, ``roughness`` (AR, rad), ``dataset_roughness``
-    when the plans carry it, and with ``executed`` the pybullet replay's
-    ``executed_success_rate`` and ``executed_grasp_rate``."""
+    when the plans carry it, ``start_error`` = mean ‖q_0 − q0‖ (rad, with ``q0``),
+    ``plan_prior_rms`` = mean over plans of (mean_t ‖q_t − ξ_t‖²)^½ (rad, with
+    ``prior_mean``: how far a network moved its plans from the GP mean; 0 for gp_mean),
+    and with ``executed`` the pybullet replay's ``executed_success_rate`` and
+    ``executed_grasp_rate``."""
     need = {"joints", "flags", "grasp_point", "place_point"}
     if not need <= set(plans):
         raise ValueError(f"plans lack {sorted(need - set(plans))}; build them with "
@@ -89,6 +92,11 @@ def score(plans: dict[str, np.ndarray], executed: bool = False) -> dict[str, flo
             out[key] = float(np.mean(plans[key]))
     if "dataset_roughness" in plans:
         out["dataset_roughness"] = float(plans["dataset_roughness"])
+    if "q0" in plans:
+        out["start_error"] = float(np.linalg.norm(joints[:, 0] - plans["q0"], axis=-1).mean())
+    if "prior_mean" in plans:
+        sq = ((joints - np.asarray(plans["prior_mean"])) ** 2).sum(-1)
+        out["plan_prior_rms"] = float(np.sqrt(sq.mean(-1)).mean())
     if executed:   # kept in the plans dict too, so plans.npz carries the per-plan result
         ex = plan_lib.execute_plans(plans)
         if isinstance(plans, dict):

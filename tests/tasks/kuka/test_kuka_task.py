@@ -118,6 +118,12 @@ def test_score_hand_built_plans(task, scene, script, conditions, correct_plans):
     m = score(correct_plans, executed=True)
     assert m["success_rate"] == 1.0 and m["executed_success_rate"] == 1.0
     assert 0 < m["roughness"] < 0.2
+    assert m["start_error"] == pytest.approx(0.0, abs=1e-6) and "plan_prior_rms" not in m
+    shifted = dict(correct_plans, prior_mean=correct_plans["joints"] + [0.3, 0.4, 0, 0, 0, 0, 0])
+    shifted["joints"] = correct_plans["joints"] + [0.03, 0.04, 0, 0, 0, 0, 0]
+    m = score(shifted)                        # ‖Δq_0‖ = 0.05 rad, ‖plan − ξ‖ = 0.45 rad
+    assert m["start_error"] == pytest.approx(0.05, rel=1e-5)
+    assert m["plan_prior_rms"] == pytest.approx(0.45, rel=1e-5)
 
     # released 5 cm off: the same script aimed at a release block moved 5 cm along x
     moved = conditions["blocks"].copy()
