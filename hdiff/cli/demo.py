@@ -24,6 +24,25 @@ from hdiff.gp import GPPrior
 from hdiff.gp.plot import plot_prior
 
 
+def forward_noise_check(diff: StructuredDiffusion, prior: GPPrior, x0: torch.Tensor,
+                        steps: list[int], n_draws: int, generator: torch.Generator
+                        ) -> tuple[float, list[tuple[int, float, float, float]]]:
+    """Monte-Carlo check of eq. (10') on the positions (dims 0, 1) of one τ^0 (1, H, d):
+    σ_K, the rms position σ of K, and per step i (i, √ᾱ_i, the rms of τ^i − E[τ^i|τ^0]
+    over ``n_draws`` draws of q(τ^i | τ^0), its closed form √(1 − ᾱ_i)·σ_K)."""
+    std = prior.dense_covariance().diagonal().sqrt().reshape(prior.mean.shape)[:, :2]
+    sigma_k = float(std.pow(2).mean().sqrt())
+    rows = []
+    for i in steps:
+        ab = float(diff.alphas_cumprod[i - 1])
+        x = diff.q_sample(x0.expand(n_draws, -1, -1), torch.full((n_draws,), i), prior,
+                          generator=generator)
+        centre = ab ** 0.5 * x0 + (1 - ab ** 0.5) * prior.mean
+        rms = float((x - centre)[..., :2].pow(2).mean().sqrt())
+        rows.append((i, ab ** 0.5, rms, (1 - ab) ** 0.5 * sigma_k))
+    return sigma_k, rows
+
+
 def gp_demo(out_dir: Path, horizon: int = 128, n_samples: int = 16, seed: int = 0) -> Path:
     inf = np.inf
     times = [0, horizon // 2, horizon - 1]
@@ -35,18 +54,24 @@ def gp_demo(out_dir: Path, horizon: int = 128, n_samples: int = 16, seed: int = 
     gen = torch.Generator().manual_seed(seed)
     samples = post.sample(n_samples, gen)
     diff = StructuredDiffusion(n_steps=64, schedule="cosine")
-    steps = torch.tensor([1, 16, 32, 64])
-    noised = diff.q_sample(samples[:1].expand(4, -1, -1), steps, post, generator=gen)
     print(f"GP prior: H={horizon}, state (x, y, vx, vy), dt=0.01, Qc=200")
     print(f"key states at t={times}: start (hard), waypoint (σ²=0.05), goal (σ²=1e-4)")
     err = (post.mean[times][:, :2] - torch.as_tensor(values[:, :2])).abs().max()
     print(f"posterior mean hits the key states within {float(err):.3g}")
     sq = post.mahalanobis(samples - post.mean) / (horizon * 4)
     print(f"sample Mahalanobis norm / (H·d): {float(sq.mean()):.3f} (≈ 1 expected)")
-    for s, x in zip(steps.tolist(), noised, strict=True):
-        dev = float((x - post.mean)[..., :2].abs().max())
-        print(f"  q(τ^{s:<2d}| τ^0): max position deviation |τ^i − ξ| = {dev:.3f}")
-    path = plot_prior(post, samples.numpy(), times, values, out_dir / "gp_prior.png")
+    n_draws = 1024
+    sigma_k, rows = forward_noise_check(diff, post, samples[:1], [1, 16, 32, 64], n_draws, gen)
+    print("forward process q(τ^i | τ^0) = N(√ᾱ_i τ^0 + (1 − √ᾱ_i) ξ, (1 − ᾱ_i) K) (eq. 10'), "
+          f"τ^0 one prior sample, {n_draws} draws per step; σ_K = rms position σ of K = "
+          f"{sigma_k:.4f}")
+    for i, keep, rms, closed in rows:
+        print(f"  i={i:<2d}: √ᾱ_i = {keep:.3f}, rms |τ^i − E[τ^i|τ^0]| = {rms:.4f} "
+              f"(closed form √(1 − ᾱ_i)·σ_K = {closed:.4f})")
+    print("  (|τ^i − ξ| alone does not grow with i: τ^0 is itself a draw of N(ξ, K), "
+          "which q keeps)")
+    path = plot_prior(post, samples.numpy(), times, values, var, out_dir / "gp_prior.png",
+                      key_names=["start", "waypoint", "goal"])
     print(f"wrote {path}")
     return path
 
