@@ -1,8 +1,10 @@
 """The evidence behind the tables: one row per job, and the plans that produced them.
 
 * ``runs.csv``: one row per finished (task, method, seed[, ablation]) job with the final
-  evaluation's headline metrics and both run ids, so a table can be rebuilt or checked
-  without MLflow.
+  evaluation's headline metrics, both run ids and the evaluation's kind (``final``;
+  ``untagged`` for runs made before the kinds were tagged) and sampler settings
+  (``full chain``, ``sample_steps=8``, ...), so a table can be rebuilt or checked without
+  MLflow.
 * ``--plans-dir DIR``: each job's ``plans.npz`` copied to
   ``DIR/<task>/<method>[-<ablation>]/seed<k>.npz``, so anyone can re-score the plans
   (``Maze2DTask.score`` / ``hdiff.tasks.maze2d.score``).
@@ -14,7 +16,7 @@ import csv
 import shutil
 from pathlib import Path
 
-from analysis.runs import RunSet, newest_by, seed_key
+from analysis.runs import RunSet, eval_settings, newest_by, seed_key
 from hdiff.tracking import TAG, download_artifact
 
 #: CSV column → final-evaluation metric
@@ -54,13 +56,13 @@ def write_rows(runs: RunSet, path: Path) -> Path:
     with path.open("w", newline="") as f:
         out = csv.writer(f)
         out.writerow(["task", "method", "ablation", "seed", *COLUMNS, "train_run_id",
-                      "eval_run_id"])
+                      "eval_run_id", "eval_kind", "eval_settings"])
         for job in _jobs(runs):
             m = job.metrics
             out.writerow([job.task, job.method, _ablation(job), job.seed,
                           *(f"{m[k]:.6g}" if k in m else "" for k in COLUMNS.values()),
                           job.train_run.info.run_id if job.train_run else "",
-                          job.eval_run_id])
+                          job.eval_run_id, job.eval_kind, eval_settings(job.eval_run)])
     return path
 
 

@@ -10,7 +10,9 @@ every job's ``plans.npz``;
 per task ``velocity_consistency_<task>``, ``samples_<task>`` and
 ``denoising_<task>`` (``.png``/``.pdf``); and ``report.md``, which gathers all of them.
 A part that cannot be made (no runs for it yet, an artifact missing) is skipped with a note
-in ``report.md`` instead of failing the report.
+in ``report.md`` instead of failing the report. Every table but ``missing`` ends with a note
+saying which evaluations it read (:meth:`analysis.runs.RunSet.evaluation_note`: the final
+evaluation of each training run, and its sampler settings).
 """
 
 from __future__ import annotations
@@ -76,7 +78,10 @@ def first_seeds(runs: RunSet, task: str) -> dict[str, Job]:
     return out
 
 
-def _table(report: Report, table: Table) -> None:
+def _table(report: Report, table: Table, note: str | None = None) -> None:
+    """Write ``table`` (with ``note`` added to its notes) and keep it in ``report``."""
+    if note is not None:
+        table.notes.append(note)
     report.tables[table.name] = table
     report.files += table.write(report.out_dir)
 
@@ -177,23 +182,25 @@ def build_report(runs: RunSet, out_dir: str | Path, what: Sequence[str] = PARTS,
     report = Report(Path(out_dir))
     report.out_dir.mkdir(parents=True, exist_ok=True)
     report.notes += runs.notes + runs.duplicate_notes()
+    reads = runs.evaluation_note()
     with tempfile.TemporaryDirectory(prefix="hdiff-report-") as tmp:
         cache = Path(tmp)
         if "table1" in parts:
-            _table(report, success_table(runs))
-            _table(report, diagnostics_table(runs))
+            _table(report, success_table(runs), reads)
+            _table(report, diagnostics_table(runs), reads)
             if has_closed_loop(runs):
-                _table(report, closed_loop_table(runs))
+                _table(report, closed_loop_table(runs), reads)
             if has_executed(runs):
-                _table(report, executed_table(runs))
-                _table(report, reach_table(runs, _kuka_plans(runs, cache, report)))
+                _table(report, executed_table(runs), reads)
+                _table(report, reach_table(runs, _kuka_plans(runs, cache, report)), reads)
         if "table2" in parts:
             if any(task_family(t) == "maze2d" for t in runs.tasks):
-                _table(report, velocity_table(runs, _velocity_per_plan(runs, cache, report)))
+                _table(report, velocity_table(runs, _velocity_per_plan(runs, cache, report)),
+                       reads)
             else:
                 report.notes.append("Table II skipped: the runs hold no Maze2D task.")
         if "ablations" in parts:
-            _table(report, ablation_table(runs))
+            _table(report, ablation_table(runs), reads)
         if "curves" in parts:
             _curves(runs, report)
         if "qualitative" in parts:

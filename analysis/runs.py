@@ -1,10 +1,17 @@
 """Read the runs of a sweep or an experiment from MLflow into jobs (task × method × seed).
 
-A *job* is one trained planner: its training run (``hdiff.role = lower``) and the final
-evaluation run it names in ``hdiff.eval_run`` (``hdiff.role = eval``, child of the
-training run). An evaluation run made without a training run (``hdiff-eval`` on a model
-file) is a job of its own. A run belongs to sweep ``S`` when its tag ``hdiff.sweep`` is
-``S`` or it carries ``hdiff.sweep.S = 1`` (a finished run reused by a later sweep).
+A *job* is one trained planner: its training run (``hdiff.role = lower``) and its final
+evaluation run (``hdiff.role = eval``, ``hdiff.eval_kind = final``, a child of the training
+run, which names it in ``hdiff.eval_run``). Only final evaluations are read: never a
+re-evaluation (``hdiff.eval_kind = reeval``, ``hdiff-eval`` with other settings) nor an
+evaluation with another upper level (``upper_pair``, or ``hdiff.lower_run`` in runs made
+before the kinds were tagged), whatever sweep tags they carry. Among a training run's final
+candidates (its final-kind children, untagged children and the run ``hdiff.eval_run``
+names) a tagged one comes first, then a finished one, then the oldest: an untagged later
+child is a re-evaluation made before re-evaluations were tagged, which also overwrote
+``hdiff.eval_run``. A final evaluation made without a training run (``hdiff-eval`` on a
+model file) is a job of its own. A run belongs to sweep ``S`` when its tag ``hdiff.sweep``
+is ``S`` or it carries ``hdiff.sweep.S = 1`` (a finished run reused by a later sweep).
 
 The expected grid is the product of the tasks, methods and seeds seen in the runs, unless
 given explicitly (or by the sweep parent's params ``sweep.params.task`` / ``.method`` /
@@ -26,6 +33,33 @@ if TYPE_CHECKING:
 
 #: the tasks a final evaluation has when the run records no count (the paper's protocol)
 DEFAULT_TRIALS = 100
+#: an evaluation run's kind (hdiff/pipeline/evaluate_run.py): final, reeval or upper_pair
+EVAL_KIND = f"{TAG}eval_kind"
+FINAL = "final"
+#: what the tables say they read
+READS = (f"the final evaluation of each training run ({EVAL_KIND}={FINAL}; re-evaluations "
+         "and other upper levels are not read)")
+
+
+def is_final(run: Run) -> bool:
+    """Whether evaluation ``run`` can be a final evaluation: tagged ``final``, or untagged
+    (made before the kinds were tagged) and not with another upper level."""
+    tags = run.data.tags
+    if EVAL_KIND in tags:
+        return tags[EVAL_KIND] == FINAL
+    return f"{TAG}lower_run" not in tags
+
+
+def eval_settings(run: Run) -> str:
+    """The sampler settings of evaluation ``run``: its ``hdiff.eval_settings`` tag, else
+    the non-full ``hdiff.sample_steps`` / ``hdiff.upper_steps`` of older runs, else ``full
+    chain``."""
+    tags = run.data.tags
+    if f"{TAG}eval_settings" in tags:
+        return tags[f"{TAG}eval_settings"]
+    steps = [f"{key}={tags[TAG + key]}" for key in ("sample_steps", "upper_steps")
+             if tags.get(TAG + key, "full") != "full"]
+    return " ".join(steps) or "full chain"
 
 
 def seed_key(seed: str) -> tuple[int, int | str]:
@@ -68,17 +102,27 @@ class Job:
         return self.eval_run.info.run_id if self.eval_run is not None else None
 
     @property
+    def eval_kind(self) -> str:
+        """The evaluation run's ``hdiff.eval_kind``; ``untagged`` for runs made before it,
+        empty without an evaluation run."""
+        if self.eval_run is None:
+            return ""
+        return self.eval_run.data.tags.get(EVAL_KIND, "untagged")
+
+    @property
     def start_time(self) -> int:
         run = self.train_run or self.eval_run
         return int(run.info.start_time or 0) if run is not None else 0
 
     @property
     def trials(self) -> int:
-        """Tasks in the final evaluation: the ``experiment.eval.final_tasks`` param, else
-        ``eval/n_success / eval/success_rate``, else :data:`DEFAULT_TRIALS`."""
-        value = self.params.get("experiment.eval.final_tasks")
-        if value is not None and value.isdigit() and int(value) > 0:
-            return int(value)
+        """Tasks in the final evaluation: its ``hdiff.n_tasks`` tag, else the training
+        run's ``experiment.eval.final_tasks`` param, else ``eval/n_success /
+        eval/success_rate``, else :data:`DEFAULT_TRIALS`."""
+        tagged = self.eval_run.data.tags.get(f"{TAG}n_tasks") if self.finished else None
+        for value in (tagged, self.params.get("experiment.eval.final_tasks")):
+            if value is not None and value.isdigit() and int(value) > 0:
+                return int(value)
         m = self.metrics
         if m.get("eval/success_rate", 0.0) > 0 and "eval/n_success" in m:
             return round(m["eval/n_success"] / m["eval/success_rate"])
@@ -147,6 +191,22 @@ class RunSet:
 
     def finished_cells(self) -> dict[tuple[str, str, str], Job]:
         return {k: j for k, j in self.cells().items() if j.finished}
+
+    def evaluation_note(self) -> str:
+        """Which evaluations the tables read (:data:`READS`) and with which sampler
+        settings, over the finished jobs of the grid; the jobs of any but the most common
+        setting are named with their evaluation run ids."""
+        by_setting: dict[str, list[str]] = {}
+        for job in (j for j in self.jobs if j.finished and self.in_grid(j)):
+            cell = f"{job.task}/{job.method}/s{job.seed} ({job.eval_run_id})"
+            by_setting.setdefault(eval_settings(job.eval_run), []).append(cell)
+        if not by_setting:
+            return f"Evaluation: {READS}; none finished yet."
+        common, *others = sorted(by_setting, key=lambda k: (-len(by_setting[k]), k))
+        total = sum(len(cells) for cells in by_setting.values())
+        parts = [f"{common} ({len(by_setting[common])} of {total})"]
+        parts += [f"{k}: {', '.join(by_setting[k])}" for k in others]
+        return f"Evaluation: {READS}; sampler: {'; '.join(parts)}."
 
     def missing(self) -> list[Job]:
         """Grid cells without a finished evaluation, as jobs (``status`` says why)."""
@@ -235,9 +295,34 @@ def _fetch(mlc: MlflowClient, run_id: str) -> Run | None:
         return None
 
 
+def final_evaluation(candidates: Iterable[Run]) -> Run | None:
+    """The final evaluation among a training run's ``candidates`` (module docstring): a
+    tagged final one first, then a finished one, then the oldest; None without one."""
+    finals = [r for r in candidates if is_final(r)]
+    if not finals:
+        return None
+    return min(finals, key=lambda r: (r.data.tags.get(EVAL_KIND) != FINAL,
+                                      r.info.status != "FINISHED", r.info.start_time or 0))
+
+
+def _candidates(train: Run, evals_of: dict[str, list[Run]], by_id: dict[str, Run],
+                mlc: MlflowClient | None) -> list[Run]:
+    """The evaluation runs that may be ``train``'s final one: its children among the runs
+    and the run its ``hdiff.eval_run`` names (fetched when it is not among them and ``mlc``
+    is given)."""
+    found = {r.info.run_id: r for r in evals_of.get(train.info.run_id, [])}
+    named = train.data.tags.get(f"{TAG}eval_run")
+    if named and named not in found:
+        ev = by_id.get(named) or (_fetch(mlc, named) if mlc is not None else None)
+        if ev is not None:
+            found[named] = ev
+    return list(found.values())
+
+
 def jobs_from_runs(runs: Iterable[Run], mlc: MlflowClient | None = None) -> list[Job]:
-    """Pair training runs with their evaluation runs (fetching a named evaluation run that
-    is not among ``runs`` when ``mlc`` is given); upper-level and sweep runs are left out."""
+    """Pair training runs with their final evaluation runs (:func:`final_evaluation`;
+    fetching a named evaluation run that is not among ``runs`` when ``mlc`` is given);
+    upper-level and sweep runs, and evaluations that are not final, are left out."""
     runs = list(runs)
     by_id = {r.info.run_id: r for r in runs}
     evals_of: dict[str, list[Run]] = {}
@@ -250,20 +335,14 @@ def jobs_from_runs(runs: Iterable[Run], mlc: MlflowClient | None = None) -> list
         tags = run.data.tags
         if tags.get(f"{TAG}role") != "lower":
             continue
-        named = tags.get(f"{TAG}eval_run")
-        ev = by_id.get(named) if named else None
-        if ev is None and named and mlc is not None:
-            ev = _fetch(mlc, named)
-        if ev is None and evals_of.get(run.info.run_id):
-            ev = max(evals_of[run.info.run_id],
-                     key=lambda r: (r.info.status == "FINISHED", r.info.start_time or 0))
+        ev = final_evaluation(_candidates(run, evals_of, by_id, mlc))
         if ev is not None:
             used.add(ev.info.run_id)
         jobs.append(_job(tags, run, ev))
     for run in runs:
         tags = run.data.tags
         if (tags.get(f"{TAG}role") == "eval" and run.info.run_id not in used
-                and tags.get(PARENT) not in by_id):
+                and tags.get(PARENT) not in by_id and is_final(run)):
             jobs.append(_job(tags, None, run))
     return jobs
 

@@ -6,12 +6,13 @@
 A run id is looked up in the MLflow store (``--tracking-uri``, else
 ``$MLFLOW_TRACKING_URI``, else ``sqlite:///mlflow.db``) and its artifact is downloaded to
 ``--dest`` (default ``<tmp>/hdiff-replay/<run id>``); a training run without it stands for
-its evaluation run (tag ``hdiff.eval_run``). The file must pass ``rerun rrd verify`` (a
-truncated recording is refused), then opens in the native viewer (``rerun <file> --bind
-127.0.0.1``) or, with ``--web``, is served on loopback only: ``rerun <file> --bind
-127.0.0.1 --web-viewer --web-viewer-port N --port M``; open the printed
-``http://127.0.0.1:N`` address in a browser. ``--web`` refuses to start while N or M is
-taken (an old server would show its own recording), and Ctrl-C or SIGTERM stops the
+its final evaluation run (tag ``hdiff.eval_run``, which a re-evaluation never changes), and
+an evaluation run's own id, a re-evaluation's say, replays that evaluation. The file must
+pass ``rerun rrd verify`` (a truncated recording is refused), then opens in the native
+viewer (``rerun <file> --bind 127.0.0.1``) or, with ``--web``, is served on loopback only:
+``rerun <file> --bind 127.0.0.1 --web-viewer --web-viewer-port N --port M``; open the
+printed ``http://127.0.0.1:N`` address in a browser. ``--web`` refuses to start while N or
+M is taken (an old server would show its own recording), and Ctrl-C or SIGTERM stops the
 server with it. ``--print-only`` prints the file and the command instead of running it.
 """
 
@@ -40,7 +41,9 @@ def _parser() -> argparse.ArgumentParser:
         prog="hdiff-replay",
         description="Open a Rerun recording (.rrd) of an hdiff run in the Rerun viewer.",
     )
-    parser.add_argument("target", help="MLflow run id, or path to an .rrd file")
+    parser.add_argument("target", help="MLflow run id (a training run stands for its final "
+                        "evaluation; an evaluation run's id, e.g. a re-evaluation's, replays "
+                        "that one), or path to an .rrd file")
     parser.add_argument(
         "--tracking-uri",
         default=None,
@@ -82,7 +85,8 @@ def resolve_recording(
     artifact: str = DEFAULT_ARTIFACT,
     dest: str | Path | None = None,
 ) -> Path:
-    """Local ``.rrd`` for ``target``: the path itself, or the run's downloaded artifact."""
+    """Local ``.rrd`` for ``target``: the path itself, or the run's downloaded artifact;
+    for a training run (no such artifact), that of its final evaluation run."""
     if _is_recording_path(target):
         path = Path(target).expanduser()
         if not path.is_file():

@@ -1,8 +1,22 @@
 """``hdiff-eval``: evaluate a trained planner on its task's fixed task set, in MLflow.
 
-The evaluation is its own MLflow run, a child of the training run (``mlflow.parentRunId``),
-holding ``eval/*`` metrics and the artifacts ``plans.npz``, ``plans.png`` and
-``rollouts.rrd``; the training run gets the tag ``hdiff.eval_run``.
+An evaluation is its own MLflow run holding ``eval/*`` metrics and the artifacts
+``plans.npz``, ``plans.png`` and ``rollouts.rrd``, tagged ``hdiff.eval_kind``:
+
+* ``final``: the training run's evaluation (hdiff-train's, or hdiff-eval's on a training
+  run without a finished one), a child of the training run (``mlflow.parentRunId``) with
+  its sweep tags; the training run's ``hdiff.eval_run`` names it. Run name
+  ``<task>/<method>/eval``.
+* ``reeval``: hdiff-eval on a training run that has a finished final evaluation; a child
+  of the training run (``hdiff.reeval_of``) without its sweep tags, leaving
+  ``hdiff.eval_run`` as it was. Run name ``<task>/<method>/reeval <settings>``.
+* ``upper_pair``: hdiff-eval with ``upper_run=``, a run of its own (``hdiff.lower_run``,
+  ``hdiff.upper_run``). Run name ``<task>/<method>/upper_pair upper_run=<id> <settings>``.
+
+Every evaluation records its sampler settings as tags (``hdiff.sample_steps``,
+``hdiff.upper_steps``, ``hdiff.eta``, ``hdiff.start_step``, ``hdiff.upper_eta``,
+``hdiff.select_n``; ``hdiff.eval_settings`` sums them up, e.g. ``sample_steps=4
+upper_steps=4`` or ``full chain``) and its task count (``hdiff.n_tasks``).
 """
 
 from __future__ import annotations
@@ -27,6 +41,24 @@ from hdiff.tracking import (
     resolve_tracking_uri,
     retry_locked,
 )
+
+#: the tag that says which kind of evaluation a run is
+EVAL_KIND = f"{TAG}eval_kind"
+#: hdiff-train's evaluation, or hdiff-eval's on a training run without a finished one
+FINAL = "final"
+#: hdiff-eval on a training run that already has a finished final evaluation
+REEVAL = "reeval"
+#: hdiff-eval with ``upper_run=``: the lower level with another upper level
+UPPER_PAIR = "upper_pair"
+
+#: conf/planner/ancestral.yaml's sampler settings (``select_n``: off where a config has none)
+SAMPLER_DEFAULTS = {"sample_steps": None, "upper_steps": None, "eta": 0.0,
+                    "start_step": None, "upper_eta": 1.0, "select_n": None}
+#: how an unset (``None``) sampler setting reads in its tag
+UNSET_TAGS = {"sample_steps": "full", "upper_steps": "full", "start_step": "full",
+              "select_n": "off"}
+#: the training run's tags every evaluation of it copies (a final one also the sweep's)
+INHERITED = {f"{TAG}seed", f"{TAG}scale", f"{TAG}upper_run", f"{TAG}ablation"}
 
 
 def resolve_model(run: str, cfg: DictConfig) -> Path:
@@ -76,67 +108,142 @@ def load_with_upper(run: str, cfg: DictConfig):
     return planner
 
 
-def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks: int,
-                     tags: dict[str, str] | None = None) -> dict[str, Any]:
-    """Plan and score ``n_tasks`` tasks in an evaluation run: a child of ``train_run_id``
-    (its final evaluation), or a run of its own in ``cfg.mlflow_experiment``."""
-    task, exp = planner.task, cfg.experiment
+def sampler_settings(cfg: DictConfig) -> dict[str, Any]:
+    """The evaluation's sampler settings: ``cfg.planner`` over :data:`SAMPLER_DEFAULTS`."""
+    given = cfg.get("planner") or {}
+    return {key: given.get(key, default) for key, default in SAMPLER_DEFAULTS.items()}
+
+
+def settings_label(settings: dict[str, Any]) -> str:
+    """The settings that differ from :data:`SAMPLER_DEFAULTS`, e.g. ``sample_steps=4
+    upper_steps=4``; ``full chain`` when none does."""
+    changed = [f"{k}={v}" for k, v in settings.items() if v != SAMPLER_DEFAULTS[k]]
+    return " ".join(changed) or "full chain"
+
+
+def evaluation_kind(train_run_id: str | None, uri: str) -> str:
+    """:data:`REEVAL` when the training run's ``hdiff.eval_run`` names a finished
+    evaluation that is still in the store, else :data:`FINAL`."""
+    if train_run_id is None:
+        return FINAL
+    named = get_run(train_run_id, uri).data.tags.get(f"{TAG}eval_run")
+    if named is None:
+        return FINAL
+    try:
+        final = get_run(named, uri)
+    except ValueError:   # deleted for good: this evaluation replaces it
+        return FINAL
+    done = final.info.status == "FINISHED" and final.info.lifecycle_stage == "active"
+    return REEVAL if done else FINAL
+
+
+def evaluation_tags(planner, cfg: DictConfig, kind: str, settings: dict[str, Any],
+                    n_tasks: int) -> dict[str, str]:
+    """What an evaluation run says of itself: task, method, seed, scale, its kind, task
+    count and sampler settings (module docstring)."""
+    tags = {f"{TAG}task": planner.task.cfg.name, f"{TAG}method": planner.name,
+            f"{TAG}seed": str(cfg.seed), f"{TAG}scale": str(cfg.experiment.name),
+            f"{TAG}role": "eval", EVAL_KIND: kind, f"{TAG}n_tasks": str(n_tasks),
+            f"{TAG}eval_settings": settings_label(settings)}
+    tags.update({f"{TAG}{key}": UNSET_TAGS[key] if value is None else str(value)
+                 for key, value in settings.items()})
+    return tags
+
+
+def inherited_tags(train_run, kind: str) -> dict[str, str]:
+    """The tags of ``train_run`` that its evaluation of ``kind`` copies: :data:`INHERITED`,
+    and for a final evaluation also the sweep's (``hdiff.sweep``, ``hdiff.sweep.<name>``),
+    so that only the final evaluation belongs to the sweep."""
+    def copied(key: str) -> bool:
+        sweep = key == f"{TAG}sweep" or key.startswith(f"{TAG}sweep.")
+        return key in INHERITED or (sweep and kind == FINAL)
+
+    return {k: v for k, v in train_run.data.tags.items() if copied(k)}
+
+
+def run_name(tags: dict[str, str]) -> str:
+    """``<task>/<method>/eval`` for a final evaluation; the others are named by their kind
+    and settings: ``<task>/<method>/reeval sample_steps=4 upper_steps=4``,
+    ``<task>/<method>/upper_pair upper_run=<id> full chain``."""
+    base, kind = f"{tags[f'{TAG}task']}/{tags[f'{TAG}method']}", tags[EVAL_KIND]
+    if kind == FINAL:
+        return f"{base}/eval"
+    label = tags[f"{TAG}eval_settings"]
+    if kind == UPPER_PAIR:
+        label = f"upper_run={tags[f'{TAG}upper_run']} {label}"
+    return f"{base}/{kind} {label}"
+
+
+def _plan_and_score(planner, cfg: DictConfig, n_tasks: int, settings: dict[str, Any]
+                    ) -> tuple[dict[str, Any], dict[str, float]]:
+    """Plan the task's first ``n_tasks`` evaluation tasks with ``settings``; the plans and
+    their metrics."""
+    task = planner.task
     conditions = task.eval_conditions(n_tasks, int(task.cfg.eval.seed))
-    sampler = cfg.get("planner") or {}
-    steps, upper_steps = sampler.get("sample_steps"), sampler.get("upper_steps")
+    steps, upper_steps = settings["sample_steps"], settings["upper_steps"]
     result = plan_tasks(planner, conditions, seed=int(cfg.seed), return_chain=True,
                         sample_steps=None if steps is None else int(steps),
-                        eta=float(sampler.get("eta", 0.0)),
-                        start_step=sampler.get("start_step"),
+                        eta=float(settings["eta"]), start_step=settings["start_step"],
                         upper_steps=None if upper_steps is None else int(upper_steps),
-                        upper_eta=float(sampler.get("upper_eta", 1.0)))
-    metrics = metrics_of(planner, result, closed_loop=bool(exp.eval.get("closed_loop", False)))
+                        upper_eta=float(settings["upper_eta"]))
+    closed_loop = bool(cfg.experiment.eval.get("closed_loop", False))
+    return result, metrics_of(planner, result, closed_loop=closed_loop)
+
+
+def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks: int,
+                     tags: dict[str, str] | None = None, kind: str = FINAL
+                     ) -> dict[str, Any]:
+    """Plan and score ``n_tasks`` tasks in an evaluation run of ``kind`` (module docstring):
+    a child of ``train_run_id`` (its final evaluation, which ``hdiff.eval_run`` then names,
+    or a re-evaluation), or a run of its own in ``cfg.mlflow_experiment``; ``tags`` are
+    added to the run's."""
+    settings = sampler_settings(cfg)
+    result, metrics = _plan_and_score(planner, cfg, n_tasks, settings)
     uri = resolve_tracking_uri(cfg.tracking_uri)
     mlc = client(uri)
-    tags = {f"{TAG}task": task.cfg.name, f"{TAG}method": planner.name,
-            f"{TAG}seed": str(cfg.seed), f"{TAG}scale": str(exp.name), f"{TAG}role": "eval",
-            f"{TAG}sample_steps": "full" if steps is None else str(steps),
-            f"{TAG}upper_steps": "full" if upper_steps is None else str(upper_steps),
-            **(tags or {})}
+    tags = {**evaluation_tags(planner, cfg, kind, settings, n_tasks), **(tags or {})}
     if train_run_id is not None:
         parent = get_run(train_run_id, uri)
         experiment_id = parent.info.experiment_id
         tags[PARENT] = train_run_id
-        tags.update({k: v for k, v in parent.data.tags.items()
-                     if k in {f"{TAG}seed", f"{TAG}scale", f"{TAG}upper_run", f"{TAG}sweep",
-                              f"{TAG}ablation"}
-                     or k.startswith(f"{TAG}sweep.")})
+        tags.update(inherited_tags(parent, kind))
+        if kind == REEVAL:
+            tags[f"{TAG}reeval_of"] = train_run_id
     else:
         experiment_id = get_or_create_experiment(cfg.mlflow_experiment, uri)
-    run = retry_locked(lambda: mlc.create_run(
-        experiment_id, tags=tags, run_name=f"{task.cfg.name}/{planner.name}/eval"))
+    name = run_name(tags)
+    run = retry_locked(lambda: mlc.create_run(experiment_id, tags=tags, run_name=name))
     run_id = run.info.run_id
     log_metrics(mlc, run_id, metrics, step=0)
     out_dir = Path(cfg.runs_dir) / run_id
     for path in write_artifacts(planner, result, out_dir).values():
         log_file(mlc, run_id, path)
     retry_locked(lambda: mlc.set_terminated(run_id))
-    if train_run_id is not None:
+    if train_run_id is not None and kind == FINAL:
         retry_locked(lambda: mlc.set_tag(train_run_id, f"{TAG}eval_run", run_id))
-    print(f"[hdiff] evaluation run {run_id}: "
+    print(f"[hdiff] evaluation run {run_id} ({name}): "
           + ", ".join(f"{k.split('/')[-1]}={v:.4g}" for k, v in metrics.items()))
+    if kind == REEVAL:
+        print(f"[hdiff] a re-evaluation of training run {train_run_id}, whose final "
+              f"evaluation (tag {TAG}eval_run) stays as it was")
     print(f"[hdiff] artifacts in {out_dir.resolve()}")
     return {"eval_run_id": run_id, "metrics": metrics, "out_dir": str(out_dir)}
 
 
 def run_evaluation(cfg: DictConfig) -> dict[str, Any]:
-    """``hdiff-eval``: the final evaluation of ``cfg.run`` (a child of its training run),
-    or, with ``cfg.upper_run``, the lower level evaluated with that upper level in a run of
-    its own (tags ``hdiff.lower_run`` and ``hdiff.upper_run``), which leaves the training
-    run's own evaluation, and so the sweep tables, as they were."""
+    """``hdiff-eval``: an evaluation of ``cfg.run``, a child of its training run: the final
+    one while the training run has no finished final evaluation, else a re-evaluation that
+    leaves the final one, and so the sweep tables, as they were; with ``cfg.upper_run``,
+    the lower level evaluated with that upper level in a run of its own (tags
+    ``hdiff.lower_run`` and ``hdiff.upper_run``, kind ``upper_pair``)."""
     if int(cfg.n_tasks) < 1:
         raise ValueError(f"n_tasks must be >= 1 (the number of evaluation tasks), got "
                          f"{cfg.n_tasks}.")
     planner = load_with_upper(str(cfg.run), cfg)
     train_run = None if Path(str(cfg.run)).suffix == ".pt" else str(cfg.run)
     cfg.experiment.eval.closed_loop = cfg.closed_loop
-    tags = None
     if cfg.upper_run:
         tags = {f"{TAG}lower_run": str(cfg.run), f"{TAG}upper_run": str(cfg.upper_run)}
-        train_run = None
-    return evaluate_and_log(planner, cfg, train_run, int(cfg.n_tasks), tags)
+        return evaluate_and_log(planner, cfg, None, int(cfg.n_tasks), tags, UPPER_PAIR)
+    kind = evaluation_kind(train_run, resolve_tracking_uri(cfg.tracking_uri))
+    return evaluate_and_log(planner, cfg, train_run, int(cfg.n_tasks), kind=kind)

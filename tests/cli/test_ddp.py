@@ -51,8 +51,9 @@ def test_ddp_trains_one_run_per_model_logged_once_and_consistent(trained, tmp_pa
     again = cli("hdiff-eval", f"run={lower}", "experiment=smoke", "n_tasks=3",
                 "closed_loop=false", *args)
     assert again.returncode == 0, again.stderr[-3000:]
-    redo = mlc.get_run(mlc.get_run(lower).data.tags["hdiff.eval_run"])
-    assert redo.info.run_id != final.info.run_id
+    assert mlc.get_run(lower).data.tags["hdiff.eval_run"] == final.info.run_id
+    (redo,) = mlc.search_runs([final.info.experiment_id],
+                              filter_string=f"tags.`hdiff.reeval_of` = '{lower}'")
     for key, value in final.data.metrics.items():
         if key != "eval/plan_seconds":
             assert redo.data.metrics[key] == pytest.approx(value, rel=1e-6, nan_ok=True), key
