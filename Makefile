@@ -9,7 +9,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.hdiff-installed
 export MLFLOW_DISABLE_TELEMETRY ?= true
 
-.PHONY: test demo lint bench clean-venv
+.PHONY: test test-fast demo lint bench clean-venv
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -22,6 +22,9 @@ lint: $(STAMP)
 
 test: lint
 	$(BIN)/pytest
+
+test-fast: lint   # the inner loop: everything but the end-to-end modules (tests/conftest.py)
+	$(BIN)/pytest -m "not slow"
 
 demo: $(STAMP)
 	$(BIN)/hdiff-demo

@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 from collections.abc import Sequence
 
 from analysis.report import PARTS, build_report, log_to_parent
 from analysis.runs import describe_runs, load_runs
+from hdiff.cli.errors import reported
 from hdiff.cli.noise import quiet_third_party
 
 
@@ -48,14 +48,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     quiet_third_party()
     os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
     os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
-    try:
+    with reported(args.tracking_uri):   # one ``error:`` line, exit 2 (Ctrl-C: 130)
         runs = load_runs(args.tracking_uri, sweep=args.sweep,
                          experiment=args.experiment, scale=args.scale,
                          tasks=args.tasks, methods=args.methods, seeds=args.seeds)
         report = build_report(runs, args.out, args.what, args.plans_dir)
         parent = log_to_parent(runs, report) if args.log_to_parent else None
-    except (ValueError, FileNotFoundError) as err:
-        sys.exit(f"hdiff-report: {err}")
     counts = describe_runs(runs)
     print(f"[hdiff-report] {runs.source}: {counts['finished']}/{counts['expected']} jobs "
           f"finished, {counts['missing']} missing (see {report.out_dir / 'missing.md'})")

@@ -166,7 +166,7 @@ def _qualitative(runs: RunSet, cache: Path, report: Report) -> None:
                                          title=f"{label}: sample plans ({seeds})")
         if chains:
             paths += denoising_figure(chains, report.out_dir / f"denoising_{task}",
-                                      maze_name=maze_name,
+                                      maze_name=maze_name, plans_by_method=plans,
                                       title=f"{label}: reverse diffusion, prior sample (left) "
                                             "to plan (right)")
         report.figures += paths

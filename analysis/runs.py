@@ -262,7 +262,7 @@ def search_runs(tracking_uri: str | None = None, sweep: str | None = None,
         raise ValueError("name the runs to read: pass a sweep (--sweep NAME) or an experiment "
                          "(--experiment NAME)")
     uri = resolve_tracking_uri(tracking_uri)
-    mlc = client(uri)
+    mlc = client(uri, create=False)
     ids = _experiment_ids(mlc, experiment, uri)
     extra = f" and tags.`{TAG}scale` = '{_quote(scale)}'" if scale else ""
     if sweep is None:
@@ -280,7 +280,7 @@ def search_runs(tracking_uri: str | None = None, sweep: str | None = None,
 
 def sweep_parents(tracking_uri: str, sweep: str, experiment: str | None = None) -> list[Run]:
     """The parent runs (``hdiff.role = sweep``) of ``sweep``, whatever the scale."""
-    mlc = client(tracking_uri)
+    mlc = client(tracking_uri, create=False)
     ids = _experiment_ids(mlc, experiment, tracking_uri)
     flt = f"tags.`{TAG}sweep` = '{_quote(sweep)}' and tags.`{TAG}role` = 'sweep'"
     return _search(mlc, ids, flt)
@@ -373,7 +373,7 @@ def load_runs(tracking_uri: str | None = None, sweep: str | None = None,
     """The jobs of ``sweep`` or ``experiment`` (see :func:`search_runs`); ``tasks``,
     ``methods``, ``seeds`` fix the expected grid (default: see the module docstring)."""
     uri = resolve_tracking_uri(tracking_uri)
-    mlc = client(uri)
+    mlc = client(uri, create=False)
     runs = search_runs(uri, sweep, experiment, scale)
     source = f"sweep {sweep}" if sweep else f"experiment {experiment}"
     if scale:
@@ -399,7 +399,7 @@ def load_runs(tracking_uri: str | None = None, sweep: str | None = None,
 
 def metric_history(tracking_uri: str, run_id: str, key: str) -> list[tuple[int, float]]:
     """``(step, value)`` pairs of a metric, sorted by step (the last value of a step wins)."""
-    mlc = client(tracking_uri)
+    mlc = client(tracking_uri, create=False)
     hist = retry_locked(lambda: mlc.get_metric_history(run_id, key))
     by_step: dict[int, tuple[int, float]] = {}
     for m in hist:

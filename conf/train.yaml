@@ -18,8 +18,9 @@ runs_dir: runs              # checkpoints and model files: <runs_dir>/<run id>/
 upper_run: null             # reuse an upper level: its run id or planner.pt path
 resume: false               # continue the newest unfinished run of this config
 sweep: null                 # set by sweeps/*.yaml: tags runs and links them to a parent run
-progress_bar: auto          # auto: a RichProgressBar only on a terminal
+progress_bar: auto          # auto: a RichProgressBar only on a terminal, else plain lines
+progress_every_s: 20        # seconds between two plain progress lines (no terminal)
 device: auto                # Lightning accelerator: auto | cpu | gpu
 devices: 1                  # >1: multi-GPU DDP (on SLURM set tasks_per_node to match)
 strategy: auto              # Lightning strategy, e.g. ddp
-threads: null               # torch CPU threads; with n parallel jobs use cores/n (1 here)
+threads: null               # torch CPU threads; null: cores // (live hdiff jobs), re-checked while training

@@ -1,4 +1,7 @@
-"""usage: hdiff-bench NAME [args] -- run benchmarks/NAME.py (``hdiff-bench --list`` lists them)."""
+"""usage: hdiff-bench NAME [args] -- run benchmarks/NAME.py (``hdiff-bench --list`` lists them).
+
+A benchmark is an hdiff job like the others: it takes its fair share of the cores
+(:mod:`hdiff.pipeline.fair_share`) unless it sets its own threads."""
 
 from __future__ import annotations
 
@@ -7,6 +10,7 @@ import sys
 from pathlib import Path
 
 from hdiff.cli.noise import quiet_third_party
+from hdiff.pipeline import fair_share
 
 BENCH_DIR = Path(__file__).resolve().parents[2] / "benchmarks"
 
@@ -22,6 +26,7 @@ def main(argv=None) -> None:
     name, rest = argv[0], argv[1:]
     if name not in names:
         sys.exit(f"unknown benchmark {name!r}; choose one of: {', '.join(names)}")
+    fair_share.apply()
     sys.argv = [str(BENCH_DIR / f"{name}.py"), *rest]
     runpy.run_path(sys.argv[0], run_name="__main__")
 

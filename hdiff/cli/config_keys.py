@@ -114,3 +114,22 @@ def check_keys(overrides: list[str], config_name: str, added_only: bool = True,
             where, part, keys = missing
             raise ValueError(f"unknown key {key!r} in {ov.input_line!r}: {where} has no "
                              f"{part!r}; its keys are: {', '.join(keys) or 'none'}")
+
+
+def check_group_options(overrides: list[str], conf_dir: Path = CONF_DIR) -> None:
+    """``ValueError`` naming a config-group option that does not exist (``method=hgmpm``)
+    and the group's options; every value of a sweep (``method=a,b``) is checked."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    for ov in OverridesParser.create().parse_overrides(list(overrides)):
+        group = ov.key_or_group.lstrip("+~")
+        folder = conf_dir / group
+        if ov.is_delete() or group.startswith("hydra") or not folder.is_dir():
+            continue
+        values = (list(ov.sweep_string_iterator()) if ov.is_sweep_override()
+                  else [ov.get_value_element_as_str()])
+        options = sorted(p.stem for p in folder.glob("*.yaml"))
+        for value in values:
+            if value not in options and value != "null":
+                raise ValueError(f"{group}={value} is not an option of {group}; choose one of: "
+                                 f"{', '.join(options)} (conf/{group}/)")

@@ -22,6 +22,7 @@ from hdiff.cli.noise import quiet_third_party
 from hdiff.diffusion import StructuredDiffusion
 from hdiff.gp import GPPrior
 from hdiff.gp.plot import plot_prior
+from hdiff.pipeline import fair_share
 
 
 def forward_noise_check(diff: StructuredDiffusion, prior: GPPrior, x0: torch.Tensor,
@@ -140,6 +141,7 @@ def main(argv=None) -> None:
     args.out = args.out.resolve()
     os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
     quiet_third_party()
+    fair_share.apply()   # beside another job: its share of the cores, not a spin-lock fight
     with reported(f"sqlite:///{args.out / 'mlflow.db'}"):
         stage("the GP core: a prior conditioned on key states")
         gp_demo(args.out)

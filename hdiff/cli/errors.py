@@ -1,4 +1,5 @@
-"""User errors as one line on stderr (``error: ...``, exit status 2), not a traceback.
+"""User errors as one line on stderr (``error: ...``, exit status 2), not a traceback;
+Ctrl-C as one line too (``interrupted ...``, exit status 130, the shell's 128 + SIGINT).
 
 ``HYDRA_FULL_ERROR=1`` re-raises them, so Hydra prints the full trace; so does a
 multirun job, whose launcher reports each failed job itself.
@@ -11,6 +12,7 @@ import sys
 from contextlib import contextmanager
 
 EXIT_STATUS = 2
+INTERRUPTED_STATUS = 130
 READONLY = "attempt to write a readonly database"
 
 
@@ -43,6 +45,12 @@ def reported(tracking_uri: str | None = None, multirun: bool = False):
     """Turn a user error raised in the block into ``error: <one line>`` and exit 2."""
     try:
         yield
+    except KeyboardInterrupt:
+        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        print("interrupted (Ctrl-C); what was saved is kept, nothing half-written",
+              file=sys.stderr)
+        sys.exit(INTERRUPTED_STATUS)
     except _user_errors() as err:
         if os.environ.get("HYDRA_FULL_ERROR") == "1" or multirun:
             raise

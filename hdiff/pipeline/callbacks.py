@@ -1,5 +1,6 @@
 """Training callbacks: periodic evaluation on a fixed small task set (the paper's curves),
-Ctrl-C between steps, ``last.ckpt`` for resuming, metrics at their own step after it."""
+Ctrl-C between steps, ``last.ckpt`` for resuming, metrics at their own step after it,
+progress lines for logs, and the fair share of the cores while other jobs come and go."""
 
 from __future__ import annotations
 
@@ -7,9 +8,11 @@ import os
 import signal
 import sys
 import threading
+import time
 
 import lightning as L
 
+from hdiff.pipeline import fair_share
 from hdiff.pipeline.evaluate import metrics_of, plan_tasks
 
 
@@ -142,3 +145,64 @@ class LastCheckpoint(L.Callback):
 
     def on_train_end(self, trainer, *_args) -> None:
         self._save(trainer)
+
+
+class FairShare(L.Callback):
+    """Every ``recheck_s`` seconds of training, resize torch's thread pool to the fair
+    share of the cores among the live hdiff jobs (:mod:`hdiff.pipeline.fair_share`);
+    used only when the user fixed no thread count."""
+
+    def __init__(self, recheck_s: float = fair_share.RECHECK_S):
+        self.recheck_s = float(recheck_s)
+        self._next = 0.0
+
+    def on_train_batch_start(self, *_args) -> None:
+        now = time.monotonic()
+        if now >= self._next:
+            self._next = now + self.recheck_s
+            fair_share.resize()
+
+
+class LogProgress(L.Callback):
+    """Plain progress lines for a log (no terminal, so no progress bar): one when training
+    starts, then at least every ``every_s`` seconds and at the end, e.g.
+    ``[hdiff] upper maze2d_umaze/hgpmp s0: step 1200/3000 (40%), 51.3 steps/s, ETA 35 s``.
+    The rate is measured since this process started training (a resumed run included)."""
+
+    def __init__(self, label: str, every_s: float = 20.0):
+        self.label, self.every_s = label, float(every_s)
+        self._t0 = self._next = 0.0
+        self._step0 = 0
+
+    def _line(self, text: str) -> None:
+        print(f"[hdiff] {self.label}: {text}", flush=True)
+
+    def on_train_start(self, trainer: L.Trainer, *_args) -> None:
+        if not trainer.is_global_zero:
+            return
+        self._t0 = time.monotonic()
+        self._next = self._t0 + self.every_s
+        self._step0 = trainer.global_step
+        start = f" from step {self._step0}" if self._step0 else ""
+        self._line(f"training {trainer.max_steps} steps{start}, "
+                   f"{fair_share.torch_threads()} torch threads")
+
+    def on_train_batch_end(self, trainer: L.Trainer, *_args) -> None:
+        now = time.monotonic()
+        if trainer.is_global_zero and now >= self._next:
+            self._next = now + self.every_s
+            self._line(self.status(trainer.global_step, trainer.max_steps, now))
+
+    def on_train_end(self, trainer: L.Trainer, *_args) -> None:
+        if trainer.is_global_zero:
+            seconds = time.monotonic() - self._t0
+            self._line(f"done, step {trainer.global_step}/{trainer.max_steps} "
+                       f"in {seconds:.0f} s")
+
+    def status(self, step: int, total: int, now: float) -> str:
+        """``step k/n (p%), r steps/s, ETA s``."""
+        rate = (step - self._step0) / max(now - self._t0, 1e-9)
+        eta = (total - step) / rate if rate > 0 else float("inf")
+        return (f"step {step}/{total} ({100 * step / max(total, 1):.0f}%), "
+                f"{rate:.1f} steps/s, ETA {eta:.0f} s, "
+                f"{fair_share.torch_threads()} torch threads")

@@ -36,8 +36,7 @@ def validate(cfg: DictConfig) -> None:
     if gp is not None:
         if gp.qc != "auto" and not all(float(q) > 0 for q in _as_list(gp.qc)):
             raise ValueError(f"method.gp.qc must be 'auto' or positive, got {gp.qc}.")
-    if int(cfg.experiment.steps) < 1:
-        raise ValueError(f"experiment.steps must be >= 1, got {cfg.experiment.steps}.")
+    _check_sizes(cfg)
     for key, lr in (("experiment.lr", cfg.experiment.lr),
                     ("experiment.upper.lr", cfg.experiment.upper.get("lr"))):
         if lr is not None and not float(lr) > 0:
@@ -52,6 +51,26 @@ def validate(cfg: DictConfig) -> None:
                          f"{ev.n_tasks}.")
     if cls.needs_upper and cfg.upper_run is None and int(cfg.experiment.upper.steps) < 1:
         raise ValueError("experiment.upper.steps must be >= 1 (or pass upper_run=<run id>).")
+
+
+#: integer keys and their least value; a missing optional key is skipped
+SIZES = {"experiment.steps": 1, "experiment.batch_size": 1, "experiment.upper.batch_size": 1,
+         "experiment.checkpoint_every": 0, "experiment.log_every": 1,
+         "experiment.num_workers": 0, "experiment.eval.every": 0, "threads": 1}
+
+
+def _check_sizes(cfg: DictConfig) -> None:
+    """Every size in :data:`SIZES` is an integer of at least its least value."""
+    for key, least in SIZES.items():
+        value = OmegaConf.select(cfg, key, default=None)
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, int) or value < least:
+            raise ValueError(f"{key} must be an integer >= {least}, got {value!r}.")
+    every = cfg.get("progress_every_s")
+    if every is not None and not float(every) > 0:
+        raise ValueError(f"progress_every_s must be > 0 (seconds between progress lines), got "
+                         f"{every}.")
 
 
 def _as_list(x) -> list:

@@ -198,6 +198,9 @@ def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks
     or a re-evaluation), or a run of its own in ``cfg.mlflow_experiment``; ``tags`` are
     added to the run's."""
     settings = sampler_settings(cfg)
+    loop = " and closed loop" if cfg.experiment.eval.get("closed_loop", False) else ""
+    print(f"[hdiff] {kind} evaluation of {planner.task.cfg.name}/{planner.name}: planning and "
+          f"scoring {n_tasks} tasks open loop{loop} ...", flush=True)
     result, metrics = _plan_and_score(planner, cfg, n_tasks, settings)
     uri = resolve_tracking_uri(cfg.tracking_uri)
     mlc = client(uri)

@@ -10,6 +10,9 @@ every job runs with ``resume=true``.
 from __future__ import annotations
 
 import fcntl
+import os
+import sys
+import time
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -17,7 +20,10 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
+from hdiff.cli.errors import INTERRUPTED_STATUS
+from hdiff.pipeline import fair_share
 from hdiff.tracking import (
+    PARENT,
     TAG,
     client,
     get_or_create_experiment,
@@ -60,10 +66,16 @@ def launch_grid(params, overrides) -> dict[str, str]:
     return grid
 
 
+#: the parent run this process launched a sweep under: ``{"uri", "run_id", "since"}``
+_launched: dict | None = None
+
+
 class SweepParent(Callback):
-    """Hydra callback: create the parent run once, in the launching process."""
+    """Hydra callback: create the parent run once, in the launching process, and mark it
+    ``RUNNING`` for this launch (:func:`close_parent` ends it)."""
 
     def on_multirun_start(self, config: DictConfig, **kwargs) -> None:
+        global _launched
         if not config.get("sweep"):
             raise ValueError("a sweep config needs `sweep: <name>` to tag its runs.")
         uri = resolve_tracking_uri(config.tracking_uri)
@@ -71,16 +83,82 @@ class SweepParent(Callback):
         grid = launch_grid(config.hydra.sweeper.get("params", {}),
                            config.hydra.overrides.task)
         run_id = sweep_parent(uri, exp, str(config.sweep), grid)
+        retry_locked(lambda: client(uri).update_run(run_id, status="RUNNING"))
+        _launched = {"uri": uri, "run_id": run_id, "since": int(time.time() * 1000)}
         print(f"[hdiff] sweep {config.sweep}: parent MLflow run {run_id}")
 
 
+def close_parent(error: BaseException | None) -> str | None:
+    """End the parent run of the sweep this process launched, if any: ``KILLED`` after
+    Ctrl-C, ``FAILED`` when the launch failed or a job of this launch ended failed or
+    killed, else ``FINISHED``.  Returns the status set."""
+    global _launched
+    if _launched is None:
+        return None
+    uri, run_id, since = _launched["uri"], _launched["run_id"], _launched["since"]
+    _launched = None
+    code = error.code if isinstance(error, SystemExit) else None
+    if isinstance(error, KeyboardInterrupt) or code == INTERRUPTED_STATUS:
+        status = "KILLED"
+    elif error is not None and code not in (None, 0):
+        status = "FAILED"
+    else:
+        status = "FAILED" if _failed_jobs(uri, run_id, since) else "FINISHED"
+    retry_locked(lambda: client(uri).set_terminated(run_id, status))
+    print(f"[hdiff] sweep parent run {run_id}: {status}", flush=True)
+    return status
+
+
+def _failed_jobs(uri: str, parent_id: str, since: int) -> list[str]:
+    """Runs of the sweep that ended FAILED or KILLED since ``since`` (ms)."""
+    mlc = client(uri)
+    parent = retry_locked(lambda: mlc.get_run(parent_id))
+    flt = (f"tags.`{PARENT}` = '{parent_id}' and attributes.end_time >= {since} "
+           "and attributes.status != 'FINISHED' and attributes.status != 'RUNNING'")
+    runs = retry_locked(lambda: mlc.search_runs([parent.info.experiment_id], flt))
+    return [r.info.run_id for r in runs]
+
+
 @contextmanager
-def exclusive(lock_dir: Path, key: str):
-    """An inter-process lock (e.g. so parallel jobs train a shared upper level once)."""
+def exclusive(lock_dir: Path, key: str, what: str = "a shared job", every_s: float = 20.0):
+    """An inter-process lock (e.g. so parallel jobs train a shared upper level once).
+
+    The holder writes its pid and command into the lock file; a job that finds the lock
+    taken says what it waits for and who holds it, again every ``every_s`` seconds, and
+    leaves the fair-share job count while it waits."""
     lock_dir.mkdir(parents=True, exist_ok=True)
-    with open(lock_dir / f"{key}.lock", "w") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
+    path = lock_dir / f"{key}.lock"
+    with open(path, "a+") as fh:
+        if not _try_lock(fh):
+            with fair_share.idle():
+                _wait(fh, path, what, every_s)
         try:
+            fh.seek(0)
+            fh.truncate()
+            fh.write(f"pid {os.getpid()}: {' '.join(sys.argv)}"[:500])
+            fh.flush()
             yield
         finally:
             fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _try_lock(fh) -> bool:
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return True
+    except BlockingIOError:
+        return False
+
+
+def _wait(fh, path: Path, what: str, every_s: float) -> None:
+    t0 = time.monotonic()
+    said = -every_s
+    while not _try_lock(fh):
+        waited = time.monotonic() - t0
+        if waited - said >= every_s:
+            said = waited
+            holder = path.read_text().strip() or "another process"
+            print(f"[hdiff] waiting {waited:.0f} s for {what}: {path} is held by {holder}",
+                  flush=True)
+        time.sleep(0.5)
+    print(f"[hdiff] got {what} after {time.monotonic() - t0:.0f} s", flush=True)

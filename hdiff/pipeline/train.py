@@ -23,11 +23,15 @@ from typing import Any
 import lightning as L
 import torch
 from lightning.pytorch.callbacks import RichProgressBar
+from lightning.pytorch.trainer.states import TrainerStatus
 from omegaconf import DictConfig, OmegaConf
 
+from hdiff.pipeline import fair_share
 from hdiff.pipeline.callbacks import (
     EvalCallback,
+    FairShare,
     LastCheckpoint,
+    LogProgress,
     StepAlignedLogging,
     StopBetweenSteps,
 )
@@ -106,7 +110,8 @@ def fit(module, cfg: DictConfig, role: str, dataset, upper_ref: dict | None = No
     ident = identity(module.config, role, exp, upper_ref["run_id"] if upper_ref else None)
     runs_dir = Path(cfg.runs_dir).resolve()
     shared = role == "upper" and global_rank() == 0   # ranks > 0 of a DDP job train beside it
-    lock = exclusive(runs_dir / ".locks", ident) if shared else contextlib.nullcontext()
+    lock = exclusive(runs_dir / ".locks", ident, f"the {cfg.task.name} seed {cfg.seed} upper "
+                     "level, which another job trains") if shared else contextlib.nullcontext()
     with lock:
         return _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir)
 
@@ -155,7 +160,7 @@ def _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir) -> dict[st
         log_params(logger.experiment, run_id, params)
     run_dir = runs_dir / run_id
     if module.trainable:
-        _train(module, cfg, role, dataset, exp, logger, run_dir, ckpt)
+        train_module(module, cfg, role, dataset, exp, logger, run_dir, ckpt)
     else:   # a learning-free method (gp_mean): its run holds params and model
         retry_locked(lambda: logger.experiment.set_terminated(run_id))
         print(f"[hdiff] {module.name} learns nothing: exporting its model")
@@ -185,7 +190,7 @@ def _follow(module, cfg, role, dataset, exp, runs_dir: Path, ckpt: str | None,
 
     with contextlib.redirect_stdout(io.StringIO()):
         if module.trainable:
-            _train(module, cfg, role, dataset, exp, False, runs_dir, ckpt)
+            train_module(module, cfg, role, dataset, exp, False, runs_dir, ckpt)
         run = newest()   # None only for a learning-free lower level, which joins no fit
         run_id = None if run is None else run.info.run_id
         if role == "upper":
@@ -193,8 +198,9 @@ def _follow(module, cfg, role, dataset, exp, runs_dir: Path, ckpt: str | None,
     return {"run_id": run_id, "model": None, "reused": False, "module": module.eval()}
 
 
-def _train(module, cfg, role, dataset, exp, logger, run_dir: Path, ckpt: str | None) -> None:
-    """Lightning's fit with the checkpoint, evaluation and progress callbacks."""
+def train_callbacks(module, cfg, role: str, exp: dict[str, Any], run_dir: Path
+                    ) -> list[L.Callback]:
+    """Checkpoints, Ctrl-C, step-aligned logging, evaluation, fair share and progress."""
     callbacks: list[L.Callback] = [
         StopBetweenSteps(),
         LastCheckpoint(run_dir / "checkpoints", exp["checkpoint_every"], resume_command()),
@@ -202,9 +208,19 @@ def _train(module, cfg, role, dataset, exp, logger, run_dir: Path, ckpt: str | N
     if role == "lower" and int(exp["eval"]["every"]) > 0:
         callbacks.append(EvalCallback(exp["eval"]["every"], exp["eval"]["n_tasks"],
                                       cfg.task.eval.seed))
+    if fair_share.fixed_threads(cfg.get("threads")) is None:
+        callbacks.append(FairShare())
     bar = _progress(cfg)
-    if bar:
-        callbacks.append(RichProgressBar())
+    callbacks.append(RichProgressBar() if bar else LogProgress(
+        f"{role} {cfg.task.name}/{module.name} s{cfg.seed}", float(cfg.progress_every_s)))
+    return callbacks
+
+
+def train_module(module, cfg, role, dataset, exp, logger, run_dir: Path, ckpt: str | None,
+           extra_callbacks: tuple[L.Callback, ...] = ()) -> None:
+    """Lightning's fit with :func:`train_callbacks` (and ``extra_callbacks``)."""
+    callbacks = [*train_callbacks(module, cfg, role, exp, run_dir), *extra_callbacks]
+    bar = _progress(cfg)
     trainer = L.Trainer(
         max_steps=int(exp["steps"] if role == "lower" else exp["upper"]["steps"]),
         max_epochs=-1, logger=logger, callbacks=callbacks, enable_progress_bar=bar,
@@ -214,7 +230,12 @@ def _train(module, cfg, role, dataset, exp, logger, run_dir: Path, ckpt: str | N
         enable_checkpointing=False)
     with warnings.catch_warnings():  # the frozen EMA copy is in eval mode by design
         warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode")
-        trainer.fit(module, train_dataloaders=_loader(dataset, exp, role), ckpt_path=ckpt)
+        try:
+            trainer.fit(module, train_dataloaders=_loader(dataset, exp, role), ckpt_path=ckpt)
+        except SystemExit:   # Lightning's answer to Ctrl-C, once it has saved and finalized
+            if trainer.state.status == TrainerStatus.INTERRUPTED:
+                raise KeyboardInterrupt from None
+            raise
 
 
 def resume_command() -> str:
@@ -264,8 +285,7 @@ def ensure_upper(cfg: DictConfig, task, dataset, stats: dict) -> tuple[dict, Upp
 
 
 def run_training(cfg: DictConfig) -> dict[str, Any]:
-    if cfg.get("threads"):
-        torch.set_num_threads(int(cfg.threads))  # oversubscribed OpenMP threads crawl
+    fair_share.apply(cfg.get("threads"))   # oversubscribed OpenMP threads crawl
     task = get_task(cfg.task)
     validate(cfg)
     cls = planner_class(cfg.method.kind)

@@ -44,9 +44,11 @@ def report_upper(upper, cfg: DictConfig, mlc, run_id: str) -> None:
     """Assess ``upper``, log ``upper/*`` metrics and ``calibration.json`` to its run and
     keep the calibration in its config (exported with the model)."""
     rep = cfg.experiment.upper.get("report", {})
-    metrics, calibration = assess_upper(
-        upper.eval(), Path(cfg.data_dir), int(rep.get("n_windows", 1000)),
-        int(rep.get("samples_per_window", 4)), int(cfg.seed))
+    n_windows, per_window = int(rep.get("n_windows", 1000)), int(rep.get("samples_per_window", 4))
+    print(f"[hdiff] measuring the upper level on {n_windows} held-out windows, {per_window} "
+          "key sets each ...", flush=True)
+    metrics, calibration = assess_upper(upper.eval(), Path(cfg.data_dir), n_windows,
+                                        per_window, int(cfg.seed))
     upper.config["calibration"] = calibration
     log_metrics(mlc, run_id, {f"upper/{k}": v for k, v in metrics.items()}, step=0)
     if calibration is not None:

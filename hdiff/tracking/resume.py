@@ -3,10 +3,14 @@
 After an interruption, training restarts from the last checkpoint, which may be older
 than the last logged metric.  :class:`ResumingMLFlowLogger` reads the run's metric
 histories once and drops any metric whose step is not past what the run already has.
+
+Its run's lifecycle: a run stopped by Ctrl-C (which ``resume=true`` continues) ends
+``KILLED``, not ``FAILED``; a resumed run is ``RUNNING`` again until it ends.
 """
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Mapping
 
 from lightning.pytorch.loggers import MLFlowLogger
@@ -18,6 +22,15 @@ class ResumingMLFlowLogger(MLFlowLogger):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self._seen: dict[str, int] | None = None
+        if kwargs.get("run_id") is not None:   # resumed: it runs again
+            retry_locked(lambda: self.experiment.update_run(self.run_id, status="RUNNING"))
+
+    def finalize(self, status: str = "success") -> None:
+        """As MLflow's logger; a failure that is a Ctrl-C (Lightning finalizes inside its
+        ``except KeyboardInterrupt``) ends the run ``KILLED``."""
+        if status == "failed" and isinstance(sys.exc_info()[1], KeyboardInterrupt):
+            status = "KILLED"
+        retry_locked(lambda: super(ResumingMLFlowLogger, self).finalize(status))
 
     def _last_steps(self) -> dict[str, int]:
         if self._seen is None:

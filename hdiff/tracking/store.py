@@ -21,6 +21,7 @@ store without creating the experiment first.
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import functools
 import os
@@ -110,13 +111,38 @@ def retry_locked(fn: Callable[[], T], attempts: int = 8, delay: float = 0.1) -> 
     return fn()
 
 
-def client(tracking_uri: str | None = None) -> MlflowClient:
+def client(tracking_uri: str | None = None, create: bool = True) -> MlflowClient:
     """An ``MlflowClient`` on the resolved store, one per store and process.
 
     A SQLite store is opened (and on first use created and migrated) under an exclusive
-    lock on ``<db>.lock``: concurrent migrations of a fresh database corrupt it.
+    lock on ``<db>.lock``: concurrent migrations of a fresh database corrupt it.  With
+    ``create=False`` (a look-up) a missing database is a ``ValueError``, not a new store;
+    a corrupt one always is (:func:`check_sqlite`).
     """
-    return _client_for(resolve_tracking_uri(tracking_uri))
+    uri = resolve_tracking_uri(tracking_uri)
+    db = sqlite_path(uri)
+    if not create and db is not None and not db.exists():
+        raise ValueError(f"no MLflow store at {db} (tracking URI {uri}); name the store that "
+                         "holds the run: tracking_uri=<uri> for hdiff-train/hdiff-eval, "
+                         "--tracking-uri <uri> for hdiff-replay/hdiff-report, or "
+                         "MLFLOW_TRACKING_URI")
+    return _client_for(uri)
+
+
+def check_sqlite(db: Path) -> None:
+    """``ValueError`` naming ``db`` and what to do when it is not a sound SQLite database
+    (truncated, overwritten, not a database at all)."""
+    import sqlite3
+
+    try:
+        with contextlib.closing(sqlite3.connect(f"file:{db}?mode=ro", uri=True)) as con:
+            verdict = con.execute("PRAGMA quick_check").fetchone()[0]
+    except sqlite3.Error as err:
+        verdict = str(err)
+    if verdict != "ok":
+        raise ValueError(f"the MLflow store {db} is corrupt ({verdict}); move it aside "
+                         f"(mv {db} {db}.corrupt) and start a new store, or pass "
+                         "tracking_uri=<another store>")
 
 
 @functools.lru_cache(maxsize=16)
@@ -126,6 +152,8 @@ def _client_for(uri: str) -> MlflowClient:
     db = sqlite_path(uri)
     if db is None:
         return MlflowClient(uri)
+    if db.exists():
+        check_sqlite(db)
     db.parent.mkdir(parents=True, exist_ok=True)
     with open(db.with_name(db.name + ".lock"), "a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
@@ -244,8 +272,9 @@ def get_run(run_id: str, tracking_uri: str | None = None) -> Run:
     from mlflow.exceptions import MlflowException
 
     uri = resolve_tracking_uri(tracking_uri)
+    mlc = client(uri, create=False)
     try:
-        return retry_locked(lambda: client(uri).get_run(run_id))
+        return retry_locked(lambda: mlc.get_run(run_id))
     except MlflowException as err:
         if _is_locked(err):
             raise
@@ -314,7 +343,7 @@ def download_artifact(
     """
     uri = resolve_tracking_uri(tracking_uri)
     get_run(run_id, uri)
-    mlc = client(uri)
+    mlc = client(uri, create=False)
     parent = str(Path(artifact_path).parent)
     listed = mlc.list_artifacts(run_id, None if parent == "." else parent)
     names = [f.path for f in listed]

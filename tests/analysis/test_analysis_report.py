@@ -131,12 +131,20 @@ def test_cli_logs_to_parent(store, tmp_path, capsys):
             "report/report.md"} <= logged
 
 
-def test_cli_errors_exit_with_message(store, tmp_path):
-    with pytest.raises(SystemExit, match="no sweep parent run"):
-        main(["--sweep", "abl", "--tracking-uri", store.uri, "--out", str(tmp_path),
-              "--what", "table1", "--log-to-parent"])
-    with pytest.raises(SystemExit, match="no training or evaluation runs"):
-        main(["--sweep", "t1", "--scale", "paper", "--tracking-uri", store.uri])
+def test_cli_errors_exit_with_message(store, tmp_path, capsys):
+    for args, message in ((["--sweep", "abl", "--out", str(tmp_path), "--what", "table1",
+                            "--log-to-parent"], "no sweep parent run"),
+                          (["--sweep", "t1", "--scale", "paper"],
+                           "no training or evaluation runs")):
+        with pytest.raises(SystemExit) as stop:
+            main([*args, "--tracking-uri", store.uri])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert stop.value.code == 2 and len(err) == 1 and err[0].startswith("error: ")
+        assert message in err[0]
+    with pytest.raises(SystemExit) as stop:   # a look-up creates no store
+        main(["--sweep", "t1", "--tracking-uri", f"sqlite:///{tmp_path / 'none.db'}"])
+    assert stop.value.code == 2 and not (tmp_path / "none.db").exists()
+    assert "no MLflow store at" in capsys.readouterr().err
 
 
 def test_export_takes_the_newest_finished_job_of_a_cell(tmp_path, monkeypatch):

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from hdiff.pipeline import fair_share
+
 BIN = Path(sys.executable).parent
 
 
@@ -17,8 +19,9 @@ def cli(name: str, *args: str, env: dict[str, str] | None = None, cwd: Path | No
     """Run the installed console script ``name`` with ``args``; text output captured."""
     full = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
     full.update({"MLFLOW_DISABLE_TELEMETRY": "true", **(env or {})})
-    return subprocess.run([str(BIN / name), *args], capture_output=True, text=True,
-                          timeout=timeout, env=full, cwd=cwd)
+    with fair_share.idle():   # the session waits: the CLI may take every core
+        return subprocess.run([str(BIN / name), *args], capture_output=True, text=True,
+                              timeout=timeout, env=full, cwd=cwd)
 
 
 def common(root: Path) -> list[str]:

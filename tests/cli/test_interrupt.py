@@ -41,7 +41,7 @@ def _train_and_stop(trained, tmp_path, sig: int) -> tuple[list[str], str]:
     time.sleep(1.0)                                   # somewhere past the first checkpoint
     proc.send_signal(sig)
     out = proc.communicate(timeout=120)[0]
-    assert proc.returncode != 0, out
+    assert proc.returncode == (130 if sig == signal.SIGINT else -sig), out
     return args, out
 
 
@@ -58,15 +58,26 @@ def _resume_and_check(command: list[str], tmp_path) -> None:
     assert all(after[s] == v for s, v in before.items())   # what was logged stays
 
 
+def _status(tmp_path, run_id: str) -> str:
+    from mlflow import MlflowClient
+
+    return MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}").get_run(run_id).info.status
+
+
 def test_ctrl_c_then_the_printed_resume_command(trained, tmp_path):
     _, out = _train_and_stop(trained, tmp_path, signal.SIGINT)
     (ckpt,) = tmp_path.glob("runs/*/checkpoints/last.ckpt")
+    run_id = ckpt.parent.parent.name
+    assert _status(tmp_path, run_id) == "KILLED"             # stopped, resumable: not FAILED
+    assert "interrupted (Ctrl-C); what was saved is kept, nothing half-written" in out
+    assert "Traceback" not in out
     stop = int(re.search(r"interrupted at step (\d+); saved (\S+)", out).group(1))
     assert f"saved {ckpt}" in out and 0 < stop < STEPS
     assert "Ctrl-C: stopping after this step" in out
     command = shlex.split(re.search(r"resume with: (.+)", out).group(1))
     assert command[0] == "hdiff-train" and command[-1] == "resume=true"
     _resume_and_check(command, tmp_path)
+    assert _status(tmp_path, run_id) == "FINISHED"
 
 
 def test_sigkill_then_resume(trained, tmp_path):

@@ -103,7 +103,7 @@ def test_a_missing_dataset_is_one_line(tmp_path):
 
 
 @pytest.mark.parametrize("name, bad, message", [
-    ("hdiff-train", "experiment.steps=0", "experiment.steps must be >= 1"),
+    ("hdiff-train", "experiment.steps=0", "experiment.steps must be an integer >= 1"),
     ("hdiff-eval", "run=/nonexistent/planner.pt", "no model file at"),
     ("hdiff-datagen", "n_steps=0", "n_steps=0 must be >= 1"),
 ])

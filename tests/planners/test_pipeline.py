@@ -184,15 +184,20 @@ def test_resume_continues_the_step_count(workdir):
 
     L.Trainer.fit = fit_with_interrupt
     try:
-        with pytest.raises(SystemExit):
+        with pytest.raises(KeyboardInterrupt):
             run_training(cfg)
     finally:
         L.Trainer.fit = real_fit
         train_mod._progress = original
+    mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
+    (stopped,) = mlc.search_runs([mlc.get_experiment_by_name("hdiff").experiment_id],
+                                 filter_string="tags.`hdiff.seed` = '7' and "
+                                               "tags.`hdiff.role` = 'lower'")
+    assert stopped.info.status == "KILLED"                   # resumable, not FAILED
     out = run_training(make_cfg(workdir, "method=diffuser", "seed=7", "resume=true",
                                 "experiment.eval.final_tasks=0"))
-    mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
     run = mlc.get_run(out["train_run_id"])
+    assert run.info.run_id == stopped.info.run_id
     assert run.info.status == "FINISHED"
     steps = [m.step for m in mlc.get_metric_history(out["train_run_id"], "train/loss")]
     assert len(steps) == len(set(steps)) and max(steps) == 5  # steps 0..5 of 6, once each

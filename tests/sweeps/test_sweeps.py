@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -72,16 +73,16 @@ def test_kuka_cpu_protocol_changes_every_lower_level_and_no_upper_level():
                 validate(cfg)
 
 
-def launch(workdir: Path, name: str, *overrides: str, n_jobs: int = 0) -> str:
+def launch(workdir: Path, name: str, *overrides: str, n_jobs: int = 0, rc: int = 0) -> str:
     cmd = [TRAIN, "--config-dir", str(SWEEPS), "--config-name", name, "experiment=smoke",
            f"data_dir={workdir / 'data'}", f"tracking_uri=sqlite:///{workdir / 'mlflow.db'}",
            f"runs_dir={workdir / 'runs'}", "experiment.eval.final_tasks=2", *overrides]
     if n_jobs:
-        cmd += ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={n_jobs}", "threads=1"]
+        cmd += ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={n_jobs}"]   # fair share
     env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
     out = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, timeout=900,
                          env=env)
-    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    assert out.returncode == rc, out.stdout[-3000:] + out.stderr[-3000:]
     return out.stdout + out.stderr
 
 
@@ -108,7 +109,8 @@ def test_table1_two_parallel_jobs_land_and_relaunch_skips(workdir):
     mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
     parents = {r.data.tags["mlflow.parentRunId"] for r in runs}
     assert len(parents) == 1
-    assert mlc.get_run(parents.pop()).data.tags["hdiff.role"] == "sweep"
+    parent = mlc.get_run(parents.pop())
+    assert parent.data.tags["hdiff.role"] == "sweep" and parent.info.status == "FINISHED"
     n_before = len(mlc.search_runs([runs[0].info.experiment_id]))
     log = launch(workdir, "table1", *grid)
     assert log.count("reusing finished lower run") == 2
@@ -135,6 +137,16 @@ def test_tiny_jobs_per_sweep(workdir, name, grid):
         parent = mlc.get_run(runs[0].data.tags["mlflow.parentRunId"]).data.params
         assert parent["sweep.params.ablation"] == "fixed_ky,eps_prediction,waypoints_4"
         assert parent["sweep.params.seed"] == "0"
+
+
+def test_a_sweep_whose_job_fails_ends_its_parent_failed(tmp_path):
+    log = launch(tmp_path, "table2", "hydra.sweeper.params.task=maze2d_umaze",
+                 "hydra.sweeper.params.seed=0", "hydra.sweeper.params.method=gp_mean",
+                 "experiment.upper.batch_size=0", rc=1)
+    parent_id = re.search(r"sweep table2: parent MLflow run (\w+)", log).group(1)
+    mlc = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    assert mlc.get_run(parent_id).info.status == "FAILED"
+    assert f"sweep parent run {parent_id}: FAILED" in log
 
 
 def test_launch_grid_takes_the_command_line_values():

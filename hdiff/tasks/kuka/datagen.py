@@ -7,8 +7,6 @@ so the result depends on ``seed`` only (not on the number of workers).
 
 from __future__ import annotations
 
-import multiprocessing as mp
-import os
 from collections import Counter
 from collections.abc import Iterator
 from contextlib import closing
@@ -21,6 +19,7 @@ from tqdm import tqdm
 from hdiff.tasks.kuka import storage
 from hdiff.tasks.kuka.demos import DemoConfig, make_demo
 from hdiff.tasks.kuka.scene import Scene
+from hdiff.tasks.workers import n_workers, worker_pool
 
 _SCENE: Scene | None = None
 _CFG: DemoConfig | None = None
@@ -47,7 +46,7 @@ def _attempts(cfg: DemoConfig, seed: int, workers: int, batch: int
         while True:
             yield _attempt((seed, k))
             k += 1
-    with mp.get_context("fork").Pool(workers, _init_worker, (cfg,)) as pool:
+    with worker_pool(workers, _init_worker, (cfg,)) as pool:
         start = 0
         while True:
             jobs = [(seed, k) for k in range(start, start + batch)]
@@ -61,13 +60,13 @@ def generate(cfg: DemoConfig, n_demos: int, seed: int, workers: int | None = Non
     """The first ``n_demos`` valid demos (stacked arrays, see :mod:`storage`) and stats."""
     if n_demos < 1:
         raise ValueError(f"n_demos={n_demos}; ask for at least one demo (n_demos=2000)")
-    workers = (os.cpu_count() or 1) if workers is None else int(workers)
+    workers = n_workers(workers)
     batch = int(min(256, max(8 * workers, 1.5 * n_demos)))
     demos: list[dict] = []
     attempts: list[int] = []
     reasons: Counter[str] = Counter()
-    bar = tqdm(total=n_demos, desc="kuka demos", unit="demo", disable=not progress)
-    with closing(_attempts(cfg, seed, workers, batch)) as results:
+    with tqdm(total=n_demos, desc="kuka demos", unit="demo", disable=not progress) as bar, \
+            closing(_attempts(cfg, seed, workers, batch)) as results:
         for k, demo, reason in results:
             reasons[reason] += 1
             if demo is not None:
@@ -80,7 +79,6 @@ def generate(cfg: DemoConfig, n_demos: int, seed: int, workers: int | None = Non
                 raise ValueError(f"only {len(demos)} valid demos in {k + 1} attempts "
                                  f"({dict(reasons)}); loosen the datagen settings in "
                                  "conf/task/kuka_stack.yaml")
-    bar.close()
     arrays = {key: np.stack([d[key] for d in demos]) for key in demos[0]}
     arrays["attempt"] = np.array(attempts, dtype=np.int64)
     for key in ("joints", "block_poses", "final_poses"):

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from hdiff.checksums import sha256_file
+from hdiff.tasks.workers import staged
 
 FORMAT = "hdiff-kuka-npz-v1"
 ARRAYS = ("joints", "block_poses", "flags", "grasp_block", "release_block", "grasp_t",
@@ -48,15 +49,19 @@ def versions() -> dict[str, str]:
 
 
 def write(path: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Path:
-    """Write ``arrays`` and ``meta`` (plus format, checksum, versions) into folder ``path``."""
-    path.mkdir(parents=True, exist_ok=True)
+    """Write ``arrays`` and ``meta`` (plus format, checksum, versions) into folder ``path``,
+    whole or not at all (:func:`~hdiff.tasks.workers.staged`)."""
     missing = set(ARRAYS) - set(arrays)
     if missing:
         raise ValueError(f"dataset arrays {sorted(missing)} missing; pass all of {ARRAYS}")
-    npz = path / "demos.npz"
-    np.savez(npz, **{k: arrays[k] for k in ARRAYS})
-    meta = {**meta, "format": FORMAT, "sha256": sha256_file(npz), "versions": versions()}
-    (path / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
+    path = Path(path)
+    with staged(path.parent, path.name) as root:
+        tmp = root / path.name
+        tmp.mkdir(parents=True)
+        npz = tmp / "demos.npz"
+        np.savez(npz, **{k: arrays[k] for k in ARRAYS})
+        meta = {**meta, "format": FORMAT, "sha256": sha256_file(npz), "versions": versions()}
+        (tmp / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
     return path
 
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 import dataclasses
 import importlib.metadata
 import json
-import os
 import shlex
 from pathlib import Path
 from typing import Any
@@ -36,6 +35,7 @@ from hdiff.tasks.maze2d.windows import (
     velocity_mae,
     window,
 )
+from hdiff.tasks.workers import n_workers
 
 __all__ = ["Maze2DTask", "Maze", "score", "success", "run_closed_loop", "draw_maze", "plot_plans",
            "log_rerun", "collision_cost"]
@@ -90,7 +90,7 @@ class Maze2DTask(Task):
     def generate_dataset(self, data_dir: Path, seed: int, overrides: dict[str, Any]) -> Path:
         """Simulate the stream (issue 3 §2) and store it as a Minari dataset."""
         n_steps = int(overrides.get("n_steps") or self.cfg.datagen.n_steps)
-        workers = int(overrides.get("workers") or self.cfg.datagen.workers or os.cpu_count())
+        workers = n_workers(overrides.get("workers") or self.cfg.datagen.workers)
         gen = self.generator_config(n_steps)
         ds_id = storage.generated_id(self.maze.name, seed, n_steps)
         path = storage.dataset_dir(data_dir, ds_id)

@@ -18,8 +18,6 @@ depends on ``seed``, ``n_steps`` and ``n_chunks`` only, never on the worker coun
 
 from __future__ import annotations
 
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 
 import mujoco
@@ -28,6 +26,7 @@ from tqdm import tqdm
 
 from hdiff.tasks.maze2d.layouts import Maze
 from hdiff.tasks.maze2d.physics import MAX_SPEED, PointMass
+from hdiff.tasks.workers import worker_pool
 
 SUCCESS_RADIUS = 0.45
 
@@ -139,26 +138,29 @@ def _chunk_sizes(n_steps: int, n_chunks: int) -> list[int]:
     return [base + (c < extra) for c in range(n_chunks) if base + (c < extra) > 0]
 
 
+def _simulate_job(job: tuple[GeneratorConfig, int, int, int]) -> Chunk:
+    return simulate_chunk(*job)
+
+
 def simulate(cfg: GeneratorConfig, seed: int, workers: int = 1,
              progress: bool = True) -> list[Chunk]:
     """All chunks of the stream, in chunk order, using ``workers`` processes."""
     if cfg.n_steps < 1:
         raise ValueError(f"n_steps must be positive, got {cfg.n_steps}; pass n_steps=1000000")
     sizes = _chunk_sizes(cfg.n_steps, cfg.n_chunks)
-    bar = tqdm(total=cfg.n_steps, unit="step", desc=f"maze2d-{cfg.maze}", disable=not progress)
     chunks: list[Chunk] = []
-    if workers <= 1:
-        for c, n in enumerate(sizes):
-            chunks.append(simulate_chunk(cfg, seed, c, n))
-            bar.update(n)
-    else:
-        ctx = multiprocessing.get_context("fork")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            futures = [pool.submit(simulate_chunk, cfg, seed, c, n) for c, n in enumerate(sizes)]
-            for fut, n in zip(futures, sizes, strict=True):
-                chunks.append(fut.result())
+    with tqdm(total=cfg.n_steps, unit="step", desc=f"maze2d-{cfg.maze}",
+              disable=not progress) as bar:   # closed (its line ended) on Ctrl-C too
+        if workers <= 1:
+            for c, n in enumerate(sizes):
+                chunks.append(simulate_chunk(cfg, seed, c, n))
                 bar.update(n)
-    bar.close()
+        else:
+            jobs = [(cfg, seed, c, n) for c, n in enumerate(sizes)]
+            with worker_pool(workers) as pool:
+                for chunk, n in zip(pool.imap(_simulate_job, jobs), sizes, strict=True):
+                    chunks.append(chunk)
+                    bar.update(n)
     return chunks
 
 

@@ -30,6 +30,7 @@ import pyarrow.dataset as pads
 from gymnasium import spaces
 
 from hdiff.tasks.maze2d.datagen import SUCCESS_RADIUS, Episode
+from hdiff.tasks.workers import staged
 
 FORMAT_VERSION = 0
 METADATA_KEY = "hdiff"
@@ -125,7 +126,14 @@ def _episode_table(episodes: list[Episode]) -> pa.Table:
 
 
 def write(episodes: list[Episode], data_dir: Path, ds_id: str, meta: dict[str, Any]) -> Path:
-    """Create the Minari dataset ``ds_id`` under ``data_dir``; ``meta`` goes under ``hdiff``."""
+    """Create the Minari dataset ``ds_id`` under ``data_dir``, whole or not at all
+    (:func:`~hdiff.tasks.workers.staged`); ``meta`` goes under ``hdiff``."""
+    with staged(Path(data_dir), ds_id) as root:
+        _write(episodes, root, ds_id, meta)
+    return dataset_dir(data_dir, ds_id)
+
+
+def _write(episodes: list[Episode], data_dir: Path, ds_id: str, meta: dict[str, Any]) -> None:
     import minari
 
     with minari_root(data_dir):
@@ -149,7 +157,6 @@ def write(episodes: list[Episode], data_dir: Path, ds_id: str, meta: dict[str, A
         "dataset_size": float(storage.get_size()),
         METADATA_KEY: meta,
     })
-    return dataset_dir(data_dir, ds_id)
 
 
 def read_metadata(data_dir: Path, ds_id: str) -> dict[str, Any]:
