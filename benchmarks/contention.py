@@ -12,8 +12,9 @@ Measured, one after another in this run:
    share must not make a lone job slower (target: within 10%);
 3. **side by side**: two jobs with the default policy, the second started a few seconds
    after the first, so the first must narrow its pool while it runs;
-4. **side by side, all cores each** (``--legacy-steps`` steps, 0 skips it): the old
-   default, the collapse the fair share prevents.
+4. **side by side, all cores each** (``--legacy-steps`` steps, 0 skips it; both jobs
+   start their first step together): the old default, the collapse the fair share
+   prevents.
 
 Step times are medians over the steps both jobs of a pair ran at the same time.
 It prints each case and the ratio to the lone job (fair share is 2x for two jobs).
@@ -78,32 +79,44 @@ def worker(args) -> None:
     module = planner_class(cfg.method.kind)(lower_config(cfg, stats))
     timer = StepTimes()
     exp = OmegaConf.to_container(cfg.experiment, resolve=True)
+    if args.barrier:   # start training together with the other jobs
+        Path(args.barrier, f"ready-{os.getpid()}").touch()
+        while len(list(Path(args.barrier).glob("ready-*"))) < args.n_jobs:
+            time.sleep(0.05)
     train_module(module, cfg, "lower", dataset, exp, False, Path(args.out).parent, None,
                  extra_callbacks=(timer,))
     Path(args.out).write_text(json.dumps(timer.times))
 
 
-def _spawn(args, out: Path, steps: int, threads: int | None) -> subprocess.Popen:
+def _spawn(args, out: Path, steps: int, threads: int | None, barrier: Path | None,
+           n: int) -> subprocess.Popen:
     cmd = [sys.executable, __file__, "--worker", "--out", str(out), "--steps", str(steps),
            "--method", args.method, "--data-dir", str(args.data_dir),
-           "--data-steps", str(args.data_steps)]
+           "--data-steps", str(args.data_steps), "--n-jobs", str(n)]
+    if barrier is not None:
+        cmd += ["--barrier", str(barrier)]
     if threads:
         cmd += ["--threads", str(threads)]
     return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
 
-def _run(args, tmp: Path, name: str, steps: int, threads: int | None, n: int
-         ) -> list[list[tuple[float, float, int]]]:
+def _run(args, tmp: Path, name: str, steps: int, threads: int | None, n: int,
+         together: bool = False) -> list[list[tuple[float, float, int]]]:
+    """``n`` jobs, each started :data:`STAGGER_S` after the previous one, or (``together``)
+    all starting their first step at once."""
     with fair_share.idle():   # this process only waits: the jobs are the ones timed
-        return _run_jobs(args, tmp, name, steps, threads, n)
+        return _run_jobs(args, tmp, name, steps, threads, n, together)
 
 
-def _run_jobs(args, tmp: Path, name: str, steps: int, threads: int | None, n: int
-              ) -> list[list[tuple[float, float, int]]]:
+def _run_jobs(args, tmp: Path, name: str, steps: int, threads: int | None, n: int,
+              together: bool) -> list[list[tuple[float, float, int]]]:
+    barrier = tmp / f"{name}-barrier" if together else None
+    if barrier is not None:
+        barrier.mkdir()
     procs = []
     for k in range(n):
-        procs.append((_spawn(args, tmp / f"{name}{k}.json", steps, threads), k))
-        if k + 1 < n:
+        procs.append((_spawn(args, tmp / f"{name}{k}.json", steps, threads, barrier, n), k))
+        if k + 1 < n and not together:
             time.sleep(STAGGER_S)
     for proc, _ in procs:
         err = proc.communicate()[1]
@@ -134,6 +147,8 @@ def main(argv=None) -> None:
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--out", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--threads", type=int, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--barrier", default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--n-jobs", type=int, default=1, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
     if args.worker:
@@ -162,7 +177,7 @@ def main(argv=None) -> None:
                   f"{ms / alone:.2f}x alone   (torch threads while paired: {threads})",
                   flush=True)
         if args.legacy_steps > 0:
-            legacy = _run(args, tmp, "legacy", args.legacy_steps + 6, cores, 2)
+            legacy = _run(args, tmp, "legacy", args.legacy_steps + 1, cores, 2, together=True)
             lo, hi = _overlap(legacy)
             for k, times in enumerate(legacy):
                 ms = _median_ms(times, lo, hi, skip=1)
