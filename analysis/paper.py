@@ -44,7 +44,10 @@ def task_family(task: str) -> str:
 
 
 def method_label(method: str) -> str:
-    return METHOD_LABELS.get(method, method)
+    """The paper's name; ``<method>+<rule>`` (key states from a rule) names the rule."""
+    base, _, rule = method.partition("+")
+    label = METHOD_LABELS.get(base, base)
+    return f"{label}, {rule} keys" if rule else label
 
 
 def task_label(task: str) -> str:
@@ -52,8 +55,11 @@ def task_label(task: str) -> str:
 
 
 def _order(names: list[str], known: dict[str, str]) -> list[str]:
+    """Known names in ``known``'s order, each followed by its ``+<rule>`` variants; unknown
+    names after, alphabetically."""
     rank = {name: i for i, name in enumerate(known)}
-    return sorted(set(names), key=lambda n: (rank.get(n, len(rank)), n))
+    return sorted(set(names), key=lambda n: (rank.get(n.partition("+")[0], len(rank)),
+                                             n.partition("+")[0], n))
 
 
 def order_methods(methods: list[str]) -> list[str]:

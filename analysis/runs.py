@@ -353,8 +353,16 @@ def _job(tags: dict[str, str], train: Run | None, ev: Run | None) -> Job:
         run_id = (train or ev).info.run_id
         raise ValueError(f"run {run_id} lacks the tags {[TAG + k for k in missing]}; it was not "
                          "made by hdiff-train/hdiff-eval. Delete it or tag it by hand")
-    return Job(tags[f"{TAG}task"], tags[f"{TAG}method"], tags[f"{TAG}seed"],
+    return Job(tags[f"{TAG}task"], method_of(tags), tags[f"{TAG}seed"],
                tags.get(f"{TAG}scale", ""), train, ev)
+
+
+def method_of(tags: dict[str, str]) -> str:
+    """The row a run belongs to: its method, with ``+<rule>`` when its key states came
+    from a rule (``hdiff.keys``, e.g. ``hgpmp+graph``), never mixed with learned keys."""
+    method = tags[f"{TAG}method"]
+    keys = tags.get(f"{TAG}keys")
+    return f"{method}+{keys}" if keys else method
 
 
 def _grid(values: Sequence[str] | None, parent: Run | None, key: str, seen: list[str]

@@ -34,10 +34,8 @@ def plan_tasks(planner, conditions: dict[str, np.ndarray], seed: int = 0,
         if planner.upper is None:
             raise ValueError(f"{planner.name} needs its upper level; train it with hdiff-train "
                              "or pass upper_run=<run id>.")
-        top = planner.upper.diffusion.n_steps
-        if upper_steps is not None and not 1 <= upper_steps <= top:
-            raise ValueError(f"planner.upper_steps={upper_steps}, but the upper level has "
-                             f"{top} diffusion steps: choose 1..{top}, or null (full chain).")
+        if upper_steps is not None:
+            _check_upper_steps(planner.upper, upper_steps)
         extras["upper"] = planner.upper.to(planner.device).sample(
             conditions["upper_cond"], gen, sample_steps=upper_steps, eta=upper_eta)
         keys = planner.task.keys_from_upper(extras["upper"], conditions)
@@ -54,6 +52,16 @@ def plan_tasks(planner, conditions: dict[str, np.ndarray], seed: int = 0,
     chain = out["chain"]
     return {"plans": plans, "chain": None if chain is None else chain.cpu().numpy(),
             "seconds_per_plan": seconds / len(traj)}
+
+
+def _check_upper_steps(upper, upper_steps: int) -> None:
+    if upper.diffusion is None:
+        raise ValueError(f"planner.upper_steps={upper_steps}, but the key states come from the "
+                         f"rule {upper.rule!r}, which takes no steps: drop planner.upper_steps.")
+    top = upper.diffusion.n_steps
+    if not 1 <= upper_steps <= top:
+        raise ValueError(f"planner.upper_steps={upper_steps}, but the upper level has "
+                         f"{top} diffusion steps: choose 1..{top}, or null (full chain).")
 
 
 def metrics_of(planner, result: dict[str, Any], closed_loop: bool = False) -> dict[str, float]:

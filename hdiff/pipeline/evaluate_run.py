@@ -27,7 +27,9 @@ from typing import Any
 from omegaconf import DictConfig
 
 from hdiff.pipeline.evaluate import metrics_of, plan_tasks, write_artifacts
+from hdiff.pipeline.upper_report import rule_upper
 from hdiff.planners import checkpoints
+from hdiff.planners.rule_upper import RuleUpper, is_rule
 from hdiff.planners.upper import UpperPlanner
 from hdiff.tracking import (
     PARENT,
@@ -98,6 +100,9 @@ def load_with_upper(run: str, cfg: DictConfig):
     ref = {"run_id": str(other), "model": ""} if other else checkpoints.read(path).get("upper")
     if ref is None:
         raise ValueError(f"model {run} needs an upper level but names none; retrain it.")
+    if is_rule(ref["run_id"]):
+        checkpoints.attach_upper(planner, _rule_upper(planner, ref, cfg))
+        return planner
     model = Path(ref["model"])
     if not model.is_file():
         model = resolve_model(ref["run_id"], cfg)
@@ -106,6 +111,15 @@ def load_with_upper(run: str, cfg: DictConfig):
         raise ValueError(f"upper_run={other} is a {upper.name} model, not an upper level.")
     checkpoints.attach_upper(planner, upper)
     return planner
+
+
+def _rule_upper(planner, ref: dict[str, Any], cfg: DictConfig) -> RuleUpper:
+    """The key rule ``ref["run_id"]`` with the calibration its lower level was trained
+    with, or (``upper_run=<rule>`` on another lower level) one measured now on
+    ``data_dir``'s held-out windows."""
+    if ref.get("calibration") is not None:
+        return RuleUpper(planner.task, ref["run_id"], ref["calibration"])
+    return rule_upper(ref["run_id"], planner.task, Path(cfg.data_dir), cfg)[0]
 
 
 def sampler_settings(cfg: DictConfig) -> dict[str, Any]:

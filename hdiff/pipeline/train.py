@@ -39,9 +39,10 @@ from hdiff.pipeline.config import lower_config, upper_config, validate
 from hdiff.pipeline.data import load_dataset
 from hdiff.pipeline.evaluate_run import evaluate_and_log, resolve_model
 from hdiff.pipeline.sweep import exclusive, sweep_parent
-from hdiff.pipeline.upper_report import report_upper
+from hdiff.pipeline.upper_report import report_upper, rule_upper
 from hdiff.planners import checkpoints
 from hdiff.planners.registry import planner_class
+from hdiff.planners.rule_upper import is_rule
 from hdiff.planners.stats import dataset_stats
 from hdiff.planners.upper import UpperPlanner
 from hdiff.tasks import get_task
@@ -143,6 +144,8 @@ def _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir) -> dict[st
             f"{TAG}scale": exp["name"], f"{TAG}role": role, f"{TAG}config_hash": ident}
     if upper_ref is not None:
         tags[f"{TAG}upper_run"] = upper_ref["run_id"]
+        if is_rule(upper_ref["run_id"]):
+            tags[f"{TAG}keys"] = upper_ref["run_id"]
     if cfg.get("ablation_name", "none") != "none":
         tags[f"{TAG}ablation"] = str(cfg.ablation_name)
     if cfg.get("sweep") and run_id is None:
@@ -268,7 +271,11 @@ def _progress(cfg: DictConfig) -> bool:
 
 
 def ensure_upper(cfg: DictConfig, task, dataset, stats: dict) -> tuple[dict, UpperPlanner]:
-    """The upper level of ``upper_run`` (run id or model path), else train/reuse one."""
+    """The upper level of ``upper_run`` (a key rule such as ``graph``, a run id or a model
+    path), else train/reuse one."""
+    if is_rule(cfg.upper_run):
+        upper, _ = rule_upper(str(cfg.upper_run), task, Path(cfg.data_dir), cfg)
+        return upper.reference(), upper
     if cfg.upper_run:
         path = resolve_model(str(cfg.upper_run), cfg)
         upper = checkpoints.load(path, expect_task=cfg.task.name)

@@ -58,3 +58,20 @@ def report_upper(upper, cfg: DictConfig, mlc, run_id: str) -> None:
             log_file(mlc, run_id, path)
     print("[hdiff] upper level on held-out windows: "
           + ", ".join(f"{k}={v:.3g}" for k, v in metrics.items() if "_error_" not in k))
+
+
+def rule_upper(rule: str, task, data_dir: Path, cfg: DictConfig):
+    """The rule ``rule`` of ``task`` as an upper level, its K_y calibrated on the same
+    held-out windows as a learned one's (one key set each: the rule is deterministic);
+    returns it and its ``upper/*`` metrics."""
+    from hdiff.planners.rule_upper import RuleUpper
+
+    upper = RuleUpper(task, rule)
+    n_windows = int(cfg.experiment.upper.get("report", {}).get("n_windows", 1000))
+    print(f"[hdiff] key states from the rule {rule!r}: calibrating K_y on {n_windows} "
+          "held-out windows ...", flush=True)
+    metrics, calibration = assess_upper(upper, Path(data_dir), n_windows, 1, int(cfg.seed))
+    upper.config["calibration"] = calibration
+    print(f"[hdiff] rule {rule!r} on held-out windows: "
+          + ", ".join(f"{k}={v:.3g}" for k, v in metrics.items() if "_error_" not in k))
+    return upper, metrics

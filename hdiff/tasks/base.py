@@ -98,6 +98,12 @@ class Task(ABC):
         err = samples - np.asarray(items["upper_target"])[:, None]
         return {"target_rmse": float(np.sqrt(np.mean(err ** 2)))}, None
 
+    def rule_keys(self, rule: str, upper_cond: np.ndarray) -> np.ndarray:
+        """Upper-level targets (B, *target shape) from the rule ``rule`` instead of a
+        network, for task vectors ``upper_cond`` (``upper_run=<rule>``).  Default: none."""
+        raise ValueError(f"task {self.name} has no rule {rule!r} for its key states; use a "
+                         "learned upper level (leave upper_run unset, or pass a run id)")
+
     # ---- evaluation ------------------------------------------------------------------
     @abstractmethod
     def eval_conditions(self, n: int, seed: int | None = None) -> dict[str, np.ndarray]:

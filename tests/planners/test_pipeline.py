@@ -163,6 +163,36 @@ def test_eval_with_another_upper_level_is_a_run_of_its_own(workdir, trained, lon
         run_evaluation(cfg)
 
 
+def test_graph_keys_replace_the_upper_level_in_training_and_evaluation(workdir, trained):
+    """``upper_run=graph``: no upper level is trained, K_y is calibrated from the rule's
+    measured errors, the model file carries it, and its rows are their own."""
+    from analysis.runs import method_of
+    from hdiff.pipeline.evaluate_run import load_with_upper
+    from hdiff.planners import checkpoints
+    from hdiff.planners.rule_upper import RuleUpper
+
+    out = run_training(make_cfg(workdir, "method=gp_mean", "upper_run=graph"))
+    mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
+    tags = mlc.get_run(out["train_run_id"]).data.tags
+    assert tags["hdiff.upper_run"] == "graph" and tags["hdiff.keys"] == "graph"
+    assert method_of(tags) == "gp_mean+graph" and out["upper_run_id"] == "graph"
+    ref = checkpoints.read(Path(out["model"]))["upper"]
+    assert ref["run_id"] == "graph" and ref["model"] == ""
+    key_var = np.asarray(ref["calibration"]["key_var"])
+    assert key_var.shape[-1] == 4 and np.all(key_var[1:-1] > 0)        # measured, per waypoint
+    assert out["train_run_id"] != trained["gp_mean"]["train_run_id"]    # not the learned keys'
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=[
+            f"run={out['train_run_id']}", "experiment=smoke", f"data_dir={workdir / 'data'}",
+            f"tracking_uri=sqlite:///{workdir / 'mlflow.db'}", f"runs_dir={workdir / 'runs'}"])
+    planner = load_with_upper(out["train_run_id"], cfg)
+    assert isinstance(planner.upper, RuleUpper)
+    assert planner.upper.calibration == ref["calibration"]             # the trained-with K_y
+    cfg.run, cfg.upper_run = trained["hgpmp"]["train_run_id"], "graph"   # re-paired: measured now
+    assert load_with_upper(cfg.run, cfg).upper.calibration["key_var"] == ref["calibration"][
+        "key_var"]
+
+
 def test_resume_continues_the_step_count(workdir):
     import lightning as L
 

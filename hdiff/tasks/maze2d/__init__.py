@@ -22,6 +22,7 @@ from hdiff.tasks.base import Task
 from hdiff.tasks.maze2d import storage
 from hdiff.tasks.maze2d.cost import collision_cost
 from hdiff.tasks.maze2d.datagen import Episode, GeneratorConfig, simulate, split_episodes
+from hdiff.tasks.maze2d.graph_keys import graph_waypoints
 from hdiff.tasks.maze2d.layouts import Maze
 from hdiff.tasks.maze2d.metrics import run_closed_loop, score, success, waypoint_report
 from hdiff.tasks.maze2d.physics import DT
@@ -43,6 +44,8 @@ __all__ = ["Maze2DTask", "Maze", "score", "success", "run_closed_loop", "draw_ma
 _GEN_FIELDS = ("n_chunks", "p_gain", "d_gain", "action_noise", "waypoint_threshold",
                "waypoint_jitter", "goal_noise")
 _EVAL_CACHE: dict[tuple, dict[str, np.ndarray]] = {}
+#: the rules :meth:`Maze2DTask.rule_keys` knows
+RULES = ("graph",)
 
 
 def _versions() -> dict[str, str]:
@@ -317,6 +320,15 @@ class Maze2DTask(Task):
                 "reference": ref.astype(np.float32),
             }
         return {k: v.copy() for k, v in _EVAL_CACHE[key].items()}
+
+    def rule_keys(self, rule: str, upper_cond: np.ndarray) -> np.ndarray:
+        """``graph``: waypoints along the shortest free-cell path at constant speed
+        (:mod:`hdiff.tasks.maze2d.graph_keys`); ``upper_cond`` is [start (4), goal (2)]."""
+        if rule not in RULES:
+            super().rule_keys(rule, upper_cond)
+        cond = np.asarray(upper_cond, dtype=np.float64)
+        return graph_waypoints(self.maze, cond[:, :4], cond[:, 4:6], self.spec.times[1:-1],
+                               self.horizon, DT)
 
     def keys_from_upper(self, upper: np.ndarray, conditions: dict[str, np.ndarray]
                         ) -> dict[str, np.ndarray]:
