@@ -98,9 +98,10 @@ def close_parent(error: BaseException | None) -> str | None:
     uri, run_id, since = _launched["uri"], _launched["run_id"], _launched["since"]
     _launched = None
     code = error.code if isinstance(error, SystemExit) else None
+    clean_exit = error is None or (isinstance(error, SystemExit) and code in (None, 0))
     if isinstance(error, KeyboardInterrupt) or code == INTERRUPTED_STATUS:
         status = "KILLED"
-    elif error is not None and code not in (None, 0):
+    elif not clean_exit:
         status = "FAILED"
     else:
         status = "FAILED" if _failed_jobs(uri, run_id, since) else "FINISHED"
