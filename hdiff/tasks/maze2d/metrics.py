@@ -32,6 +32,9 @@ from hdiff.tasks.maze2d.physics import BALL_RADIUS, DT, PointMass
 GOAL_TOLERANCE = 0.5
 COLLISION_TOLERANCE = 0.0
 CHECK_SPACING = 0.005
+#: the waypoint polylines' check: coarser than a plan's (a wall is 1 unit thick, the ball
+#: 0.2 wide, so a crossing leaves many checked points inside), 10x cheaper on held-out sets
+SEGMENT_SPACING = 0.05
 
 
 def maze_of(plans: dict[str, np.ndarray]) -> Maze:
@@ -127,6 +130,16 @@ def score(plans: dict[str, np.ndarray], goal_tolerance: float = GOAL_TOLERANCE,
     return out
 
 
+def _segments_in_wall(maze: Maze, sets: np.ndarray, start: np.ndarray, goal: np.ndarray,
+                      tolerance: float) -> float:
+    """Share of waypoint sets (B, S, n_wp, ≥2) whose polyline from ``start`` (B, 1, 2)
+    through the waypoints to ``goal`` (B, 1, 2) crosses a wall."""
+    b, n = sets.shape[:2]
+    ends = [np.broadcast_to(p[:, None], (b, n, 1, 2)) for p in (start, goal)]
+    lines = np.concatenate([ends[0], sets[..., :2], ends[1]], axis=2).reshape(b * n, -1, 2)
+    return float((max_penetration(maze, lines, SEGMENT_SPACING) > tolerance).mean())
+
+
 def waypoint_report(maze: Maze, samples: np.ndarray, true: np.ndarray, cond: np.ndarray,
                     times: np.ndarray, collision_tolerance: float = COLLISION_TOLERANCE
                     ) -> tuple[dict[str, float], np.ndarray]:
@@ -141,7 +154,11 @@ def waypoint_report(maze: Maze, samples: np.ndarray, true: np.ndarray, cond: np.
       goal at the key times (a learning-free reference the upper level must beat);
     * ``waypoint_collision_rate``: share of sampled waypoint sets with a waypoint inside
       a wall (the ball penetrating it), and ``data_waypoint_collision_rate`` for the
-      true waypoints.
+      true waypoints;
+    * ``segment_collision_rate``: share of sampled sets whose polyline start → waypoints
+      → goal crosses a wall (the swept ball, checked every :data:`SEGMENT_SPACING`), and
+      ``data_segment_collision_rate`` for the true waypoints (the data curves between
+      them, so its rate is a floor, not zero).
     """
     samples, true = np.asarray(samples, np.float64), np.asarray(true, np.float64)
     err = samples - true[:, None]
@@ -157,7 +174,11 @@ def waypoint_report(maze: Maze, samples: np.ndarray, true: np.ndarray, cond: np.
     out = {"pos_error": float(pos_err.mean()), "line_error": float(line_err.mean()),
            "vel_error": float(np.linalg.norm(err[..., 2:], axis=-1).mean()),
            "waypoint_collision_rate": float(in_wall(samples).mean()),
-           "data_waypoint_collision_rate": float(in_wall(true).mean())}
+           "data_waypoint_collision_rate": float(in_wall(true).mean()),
+           "segment_collision_rate": _segments_in_wall(maze, samples, start, goal,
+                                                       collision_tolerance),
+           "data_segment_collision_rate": _segments_in_wall(maze, true[:, None], start, goal,
+                                                            collision_tolerance)}
     for k, (e, ell) in enumerate(zip(pos_err, line_err, strict=True)):
         out[f"pos_error_{k}"], out[f"line_error_{k}"] = float(e), float(ell)
     return out, (err ** 2).mean(axis=(0, 1))

@@ -150,10 +150,26 @@ def test_waypoint_report_known_errors_and_straight_line():
     assert metrics["pos_error"] == pytest.approx(0.5)
     np.testing.assert_allclose(mse[:, :2], [[0.16, 0.09]] * 2)
     assert metrics["waypoint_collision_rate"] == 0.0
+    assert metrics["segment_collision_rate"] == 0.0 == metrics["data_segment_collision_rate"]
     samples[0, 1, 1, 1] = -1.5                   # the ball 0.1 into the outer wall
     metrics, _ = waypoint_report(UMAZE, samples, true, cond, times)
     assert metrics["waypoint_collision_rate"] == 0.5
     assert metrics["data_waypoint_collision_rate"] == 0.0
+    assert metrics["segment_collision_rate"] == 0.5
+
+
+def test_a_segment_through_the_wall_between_free_waypoints_is_counted():
+    """umaze: start and goal in the free top row, one waypoint in the bottom row: both
+    waypoints are free, but the segments to and from it cross the middle wall."""
+    start, goal = np.array([-1.0, 1.0]), np.array([1.0, 1.0])
+    times = np.array([0, 63, 127])
+    true = np.array([[[0.0, 1.0, 0.0, 0.0]]])                 # on the free top row
+    samples = np.array([[[[0.0, 1.0, 0, 0]], [[0.0, -1.0, 0, 0]]]])   # the second: below
+    cond = np.r_[start, 0.0, 0.0, goal][None]
+    metrics, _ = waypoint_report(UMAZE, samples, true, cond, times)
+    assert metrics["waypoint_collision_rate"] == 0.0              # every waypoint is free
+    assert metrics["segment_collision_rate"] == 0.5
+    assert metrics["data_segment_collision_rate"] == 0.0
 
 
 def test_densify_bounds_spacing():
