@@ -189,7 +189,8 @@ def main(argv=None) -> None:
             one = {k: v[:1] for k, v in conditions.items()}
         n_steps = planner.diffusion.n_steps if planner.trainable else 0
         ks = ["0"] if not planner.trainable else args.calls
-        uppers = args.upper_calls if planner.needs_upper else ["-"]
+        learned_upper = planner.needs_upper and planner.upper.diffusion is not None
+        uppers = args.upper_calls if learned_upper else ["-"]   # a key rule takes no calls
         for upper, k in ((u, k) for u in uppers for k in ks):
             steps = None if k == "full" else int(k)
             if steps is not None and steps > n_steps and planner.trainable:
@@ -206,7 +207,7 @@ def main(argv=None) -> None:
                             upper_eta=args.upper_eta)
                 add(rows, method, steps, f"ddim from i0={args.truncate}", upper, m,
                     args.n_tasks)
-        if planner.needs_upper and heldout is None and args.upper_windows > 0:
+        if learned_upper and heldout is None and args.upper_windows > 0:
             heldout = upper_heldout(planner.upper, args)
     ref = next(r for r in rows if r["method"] == "diffuser" and r["sampler"] == "ancestral")
     again = batch1_seconds(reference, one, args.latency_repeats, int(args.seed))
@@ -306,7 +307,8 @@ def write(rows: list[dict], heldout: list[dict], args, ref: dict, uri: str) -> N
         sampler = {"ancestral": "", "ddim": "", "none": ""}.get(
             r["sampler"], f"/i0_{args.truncate}")
         upper = "" if r["upper_calls"] in ("full", "-") else f"/upper{r['upper_calls']}"
-        return f"sampling/{r['method']}/k{r['calls']}{sampler}{upper}"
+        method = r["method"].replace("+", ".")   # MLflow names: no '+' (hgpmp+graph keys)
+        return f"sampling/{method}/k{r['calls']}{sampler}{upper}"
 
     metrics = {f"{name(r)}/{k}": r[k] for r in rows for k in keys[4:] if r[k] is not None}
     log_metrics(mlc, run, metrics)
