@@ -9,6 +9,7 @@ import runpy
 import sys
 from pathlib import Path
 
+from hdiff.cli.errors import reported
 from hdiff.cli.noise import quiet_third_party
 from hdiff.pipeline import fair_share
 
@@ -28,7 +29,8 @@ def main(argv=None) -> None:
         sys.exit(f"unknown benchmark {name!r}; choose one of: {', '.join(names)}")
     fair_share.apply()
     sys.argv = [str(BENCH_DIR / f"{name}.py"), *rest]
-    runpy.run_path(sys.argv[0], run_name="__main__")
+    with reported():   # a user error or Ctrl-C: one line (exit 2 or 130)
+        runpy.run_path(sys.argv[0], run_name="__main__")
 
 
 if __name__ == "__main__":
