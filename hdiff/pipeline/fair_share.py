@@ -39,10 +39,15 @@ RECHECK_S = 3.0
 _held = None   # this process's open, locked job file
 
 
+def _mine() -> bool:
+    """Whether this process holds a job file (a forked child inherits the parent's)."""
+    return _held is not None and _held["pid"] == os.getpid()
+
+
 def register() -> None:
     """Count this process as a live job (idempotent; released when the process exits)."""
     global _held
-    if _held is not None and _held.get("pid") == os.getpid():
+    if _mine():
         return
     JOBS_DIR.mkdir(parents=True, exist_ok=True)
     final = JOBS_DIR / f"{os.getpid()}.job"
@@ -58,7 +63,7 @@ def register() -> None:
 def unregister() -> None:
     """Stop counting this process (see :func:`idle`)."""
     global _held
-    if _held is None or _held.get("pid") != os.getpid():
+    if not _mine():
         _held = None
         return
     _held["path"].unlink(missing_ok=True)
@@ -69,7 +74,7 @@ def unregister() -> None:
 @contextmanager
 def idle():
     """Leave the job count while the block waits (on a lock, a subprocess)."""
-    was = _held is not None and _held.get("pid") == os.getpid()
+    was = _mine()
     unregister()
     try:
         yield
