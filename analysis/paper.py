@@ -44,10 +44,15 @@ def task_family(task: str) -> str:
 
 
 def method_label(method: str) -> str:
-    """The paper's name; ``<method>+<rule>`` (key states from a rule) names the rule."""
-    base, _, rule = method.partition("+")
-    label = METHOD_LABELS.get(base, base)
-    return f"{label}, {rule} keys" if rule else label
+    """The paper's name; the variants after ``+`` name how the row differs: ``<rule>``
+    (key states from a rule, ``hgpmp+graph``) and ``select<N>`` (the best of N candidates,
+    ``hgpmp+select8``)."""
+    base, *variants = method.split("+")
+    parts = [METHOD_LABELS.get(base, base)]
+    for v in variants:
+        n = v.removeprefix("select")
+        parts.append(f"best of {n}" if v.startswith("select") and n.isdigit() else f"{v} keys")
+    return ", ".join(parts)
 
 
 def task_label(task: str) -> str:

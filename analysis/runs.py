@@ -9,7 +9,9 @@ before the kinds were tagged), whatever sweep tags they carry. Among a training 
 candidates (its final-kind children, untagged children and the run ``hdiff.eval_run``
 names) a tagged one comes first, then a finished one, then the oldest: an untagged later
 child is a re-evaluation made before re-evaluations were tagged, which also overwrote
-``hdiff.eval_run``. A final evaluation made without a training run (``hdiff-eval`` on a
+``hdiff.eval_run``. A selection evaluation (``hdiff.eval_kind = selection``,
+``planner.select_n = N``) of a training run is a job of its own, method
+``<method>+select<N>``. A final evaluation made without a training run (``hdiff-eval`` on a
 model file) is a job of its own. A run belongs to sweep ``S`` when its tag ``hdiff.sweep``
 is ``S`` or it carries ``hdiff.sweep.S = 1`` (a finished run reused by a later sweep).
 
@@ -36,9 +38,11 @@ DEFAULT_TRIALS = 100
 #: an evaluation run's kind (hdiff/pipeline/evaluate_run.py): final, reeval or upper_pair
 EVAL_KIND = f"{TAG}eval_kind"
 FINAL = "final"
+#: an evaluation with ``planner.select_n``: its own row, ``<method>+select<N>``
+SELECTION = "selection"
 #: what the tables say they read
 READS = (f"the final evaluation of each training run ({EVAL_KIND}={FINAL}; re-evaluations "
-         "and other upper levels are not read)")
+         "and other upper levels are not read; +select<N> rows: its selection evaluation)")
 
 
 def is_final(run: Run) -> bool:
@@ -335,10 +339,13 @@ def jobs_from_runs(runs: Iterable[Run], mlc: MlflowClient | None = None) -> list
         tags = run.data.tags
         if tags.get(f"{TAG}role") != "lower":
             continue
-        ev = final_evaluation(_candidates(run, evals_of, by_id, mlc))
+        candidates = _candidates(run, evals_of, by_id, mlc)
+        ev = final_evaluation(candidates)
         if ev is not None:
             used.add(ev.info.run_id)
         jobs.append(_job(tags, run, ev))
+        for n, sel in selection_evaluations(candidates).items():
+            jobs.append(_job(tags, run, sel, n))
     for run in runs:
         tags = run.data.tags
         if (tags.get(f"{TAG}role") == "eval" and run.info.run_id not in used
@@ -347,22 +354,40 @@ def jobs_from_runs(runs: Iterable[Run], mlc: MlflowClient | None = None) -> list
     return jobs
 
 
-def _job(tags: dict[str, str], train: Run | None, ev: Run | None) -> Job:
+def selection_evaluations(candidates: Iterable[Run]) -> dict[str, Run]:
+    """A training run's selection evaluations (``hdiff.eval_kind = selection``) by their
+    ``hdiff.select_n``: per count the newest finished one, else the newest."""
+    out: dict[str, Run] = {}
+    for r in candidates:
+        if r.data.tags.get(EVAL_KIND) != SELECTION:
+            continue
+        n = r.data.tags.get(f"{TAG}select_n", "")
+        old = out.get(n)
+        rank = (r.info.status == "FINISHED", r.info.start_time or 0)
+        if old is None or rank > (old.info.status == "FINISHED", old.info.start_time or 0):
+            out[n] = r
+    return out
+
+
+def _job(tags: dict[str, str], train: Run | None, ev: Run | None,
+         select_n: str | None = None) -> Job:
     missing = [k for k in ("task", "method", "seed") if f"{TAG}{k}" not in tags]
     if missing:
         run_id = (train or ev).info.run_id
         raise ValueError(f"run {run_id} lacks the tags {[TAG + k for k in missing]}; it was not "
                          "made by hdiff-train/hdiff-eval. Delete it or tag it by hand")
-    return Job(tags[f"{TAG}task"], method_of(tags), tags[f"{TAG}seed"],
+    return Job(tags[f"{TAG}task"], method_of(tags, select_n), tags[f"{TAG}seed"],
                tags.get(f"{TAG}scale", ""), train, ev)
 
 
-def method_of(tags: dict[str, str]) -> str:
+def method_of(tags: dict[str, str], select_n: str | None = None) -> str:
     """The row a run belongs to: its method, with ``+<rule>`` when its key states came
-    from a rule (``hdiff.keys``, e.g. ``hgpmp+graph``), never mixed with learned keys."""
+    from a rule (``hdiff.keys``, e.g. ``hgpmp+graph``) and ``+select<N>`` for a selection
+    evaluation (``hgpmp+select8``), never mixed with the plain rows."""
     method = tags[f"{TAG}method"]
     keys = tags.get(f"{TAG}keys")
-    return f"{method}+{keys}" if keys else method
+    method = f"{method}+{keys}" if keys else method
+    return f"{method}+select{select_n}" if select_n else method
 
 
 def _grid(values: Sequence[str] | None, parent: Run | None, key: str, seen: list[str]

@@ -19,6 +19,12 @@ shows what a few-step upper level costs; the upper level's own errors on held-ou
 against calls, and against time at batch 1) and ``upper_heldout.md`` to ``--out`` and logs
 them with every number to an MLflow run (experiment ``hdiff-bench``).
 
+With ``--select-n N1 N2 ...`` every method is also planned with ``planner.select_n`` =
+N (:mod:`hdiff.pipeline.selection`; full chains): success, time and the denoiser calls
+per plan of both levels (upper: key sets drawn × the upper chain's calls; lower: plans
+drawn × the lower chain's calls) go to ``selection.md``, ``selection.csv`` and
+``selection.png``.
+
 Run: ``hdiff-bench sampling --sweep table1 --task maze2d_umaze --seed 0 --scale cpu
 --truncate 16 --latency-repeats 5 --upper-calls full 8 4 2 --out results/cpu/sampling``.
 """
@@ -52,12 +58,13 @@ def batch1_seconds(planner, one, repeats: int, seed: int, **sampler) -> float:
 
 
 def measure(planner, conditions, one, k: int | None, repeats: int, seed: int,
-            start: int | None = None, upper: int | None = None, upper_eta: float = 1.0
-            ) -> dict:
+            start: int | None = None, upper: int | None = None, upper_eta: float = 1.0,
+            select_n: int | None = None) -> dict:
     """Scores at batch ``len(conditions)`` (with plan − ξ rms and start error where the
-    task reports them: what the network adds over its prior) and both timings."""
+    task reports them: what the network adds over its prior), both timings and the
+    denoiser calls per plan of each level."""
     sampler = {"sample_steps": k, "start_step": start, "upper_steps": upper,
-               "upper_eta": upper_eta}
+               "upper_eta": upper_eta, "select_n": select_n}
     result = plan_tasks(planner, conditions, seed=seed, **sampler)
     scores = planner.task.score(result["plans"], closed_loop=False)
     return {"success_rate": scores["success_rate"], "velocity_mae": scores.get("velocity_mae"),
@@ -66,7 +73,18 @@ def measure(planner, conditions, one, k: int | None, repeats: int, seed: int,
             "prior_rms": scores.get("plan_prior_rms"),
             "start_error": scores.get("start_error"),
             "batch1_s": batch1_seconds(planner, one, repeats, seed, **sampler),
-            "batchn_s": float(result["seconds_per_plan"])}
+            "batchn_s": float(result["seconds_per_plan"]),
+            **denoiser_calls(planner, result, k, upper)}
+
+
+def denoiser_calls(planner, result: dict, k: int | None, upper: int | None) -> dict:
+    """Denoiser calls per plan: upper level (key sets drawn × its chain; a rule: 0) and
+    lower level (trajectories drawn × its chain; gp_mean: 0)."""
+    up = getattr(planner, "upper", None)
+    up_chain = 0 if up is None or up.diffusion is None else (upper or up.diffusion.n_steps)
+    low_chain = (k or planner.diffusion.n_steps) if planner.trainable else 0
+    return {"upper_denoiser_calls": result["upper_samples"] * up_chain,
+            "lower_denoiser_calls": result["lower_samples"] * low_chain}
 
 
 def add(rows: list[dict], method: str, calls: int, sampler: str, upper: str, m: dict,
@@ -159,6 +177,8 @@ def main(argv=None) -> None:
                    help="held-out windows for the upper level's errors (0: skip)")
     p.add_argument("--truncate", type=int, default=None, metavar="I0",
                    help="also hgpmp's truncated chain from step I0 at every k <= I0")
+    p.add_argument("--select-n", nargs="+", type=int, default=[],
+                   help="also plan every method with planner.select_n=N (full chains)")
     p.add_argument("--n-tasks", type=int, default=100)
     p.add_argument("--latency-repeats", type=int, default=3)
     p.add_argument("--out", type=Path, default=Path("results/cpu/sampling"))
@@ -178,6 +198,7 @@ def main(argv=None) -> None:
     cfg = OmegaConf.create({"runs_dir": args.runs_dir, "tracking_uri": runs.tracking_uri,
                             "upper_run": None, "expect_task": args.task})
     rows: list[dict] = []
+    selected: list[dict] = []
     heldout: list[dict] | None = None
     conditions = one = None
     for method in order_methods(list(jobs)):
@@ -207,6 +228,13 @@ def main(argv=None) -> None:
                             upper_eta=args.upper_eta)
                 add(rows, method, steps, f"ddim from i0={args.truncate}", upper, m,
                     args.n_tasks)
+        for n in args.select_n:
+            m = measure(planner, conditions, one, None, args.latency_repeats, int(args.seed),
+                        select_n=n)
+            selected.append({"method": method, "select_n": n, **m})
+            print(f"{method:<18} best of {n:>3}: success {m['success_rate']:.2f}, "
+                  f"{m['batch1_s'] * 1e3:.1f} ms at batch 1, denoiser calls per plan: upper "
+                  f"{m['upper_denoiser_calls']}, lower {m['lower_denoiser_calls']}", flush=True)
         if learned_upper and heldout is None and args.upper_windows > 0:
             heldout = upper_heldout(planner.upper, args)
     ref = next(r for r in rows if r["method"] == "diffuser" and r["sampler"] == "ancestral")
@@ -218,7 +246,7 @@ def main(argv=None) -> None:
     for r in rows:
         r["speedup_batch1"] = ref["batch1_s"] / r["batch1_s"]
         r["speedup_batchn"] = ref["batchn_s"] / r["batchn_s"]
-    write(rows, heldout or [], args, ref, runs.tracking_uri)
+    write(rows, heldout or [], args, ref, runs.tracking_uri, selected)
 
 
 def upper_heldout(upper, args) -> list[dict]:
@@ -254,13 +282,70 @@ def write_heldout(heldout: list[dict], args) -> Path:
     return path
 
 
-def write(rows: list[dict], heldout: list[dict], args, ref: dict, uri: str) -> None:
+SELECTION_KEYS = ["method", "select_n", "success_rate", "velocity_mae", "roughness",
+                  "key_in_wall", "upper_denoiser_calls", "lower_denoiser_calls", "batch1_s",
+                  "batchn_s"]
+
+
+def write_selection(selected: list[dict], args, ref: dict) -> list[Path]:
+    """``selection.csv``, ``selection.md`` and ``selection.png`` (success against N, and
+    against the denoiser calls per plan of both levels together)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = args.out
+    with (out / "selection.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=SELECTION_KEYS)
+        w.writeheader()
+        w.writerows({k: r[k] for k in SELECTION_KEYS} for r in selected)
+    lines = [f"### {args.task}, seed {args.seed}, {args.scale}: the best of N candidates "
+             "(planner.select_n)", "",
+             f"{args.n_tasks} evaluation tasks, open loop, full chains. Hierarchical methods "
+             "with a GP prior select among N key sets by their ξ (no lower-level call); the "
+             "others among N full plans. Calls are denoiser calls per plan; the speed-up is "
+             f"against Diffuser's full chain at batch 1 ({ref['batch1_s'] * 1e3:.0f} ms), "
+             "same run.", "",
+             "| Method | N | Success | Key in wall | Upper calls | Lower calls | ms/plan, "
+             "batch 1 | speed-up |", "|---|---|---|---|---|---|---|---|"]
+    for r in selected:
+        wall = "—" if r["key_in_wall"] is None else f"{r['key_in_wall']:.2f}"
+        lines.append(f"| {method_label(r['method'])} | {r['select_n']} | "
+                     f"{r['success_rate']:.2f} | {wall} | {r['upper_denoiser_calls']} | "
+                     f"{r['lower_denoiser_calls']} | {r['batch1_s'] * 1e3:.1f} | "
+                     f"{ref['batch1_s'] / r['batch1_s']:.1f}× |")
+    (out / "selection.md").write_text("\n".join(lines) + "\n")
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for method in order_methods(list({r["method"] for r in selected})):
+        mine = sorted((r for r in selected if r["method"] == method), key=lambda r: r["select_n"])
+        kw = {"marker": "o", "color": COLORS.get(method), "label": method_label(method)}
+        ax.plot([r["select_n"] for r in mine], [r["success_rate"] for r in mine], **kw)
+        bx.plot([max(1, r["upper_denoiser_calls"] + r["lower_denoiser_calls"]) for r in mine],
+                [r["success_rate"] for r in mine], **kw)
+    ax.set_xlabel("candidates per task N (planner.select_n)")
+    bx.set_xlabel("denoiser calls per plan, both levels (gp_mean: upper level only)")
+    for a in (ax, bx):
+        a.set_xscale("log", base=2)
+        a.set_ylabel(f"open-loop success ({args.n_tasks} tasks)")
+        a.set_ylim(-0.02, 1.02)
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    fig.suptitle(f"{args.task}, seed {args.seed}: selection by the scorer's wall check")
+    fig.tight_layout()
+    fig.savefig(out / "selection.png", dpi=130)
+    plt.close(fig)
+    return [out / "selection.csv", out / "selection.md", out / "selection.png"]
+
+
+def write(rows: list[dict], heldout: list[dict], args, ref: dict, uri: str,
+          selected: list[dict]) -> None:
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     keys = ["method", "calls", "sampler", "upper_calls", "success_rate", "velocity_mae",
             "roughness", "key_in_wall", "prior_rms", "start_error", "batch1_s", "batchn_s",
-            "speedup_batch1",
-            "speedup_batchn"]
+            "speedup_batch1", "speedup_batchn", "upper_denoiser_calls",
+            "lower_denoiser_calls"]
     with (out / "sampling.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
@@ -322,6 +407,11 @@ def write(rows: list[dict], heldout: list[dict], args, ref: dict, uri: str) -> N
 
         log_metrics(mlc, run, {f"{prefix(r)}/{k}": v for r in heldout for k, v in r.items()
                                if k not in ("upper_calls", "eta")})
+    if selected:
+        files += write_selection(selected, args, ref)
+        log_metrics(mlc, run, {f"selection/{r['method'].replace('+', '.')}/n{r['select_n']}/{k}":
+                               r[k] for r in selected for k in SELECTION_KEYS[2:]
+                               if r[k] is not None})
     for path in files:
         log_file(mlc, run, path)
     mlc.set_terminated(run)

@@ -13,9 +13,11 @@ upper:
   batch_size: 128
   lr: null         # null: experiment.lr
   n_steps: 64
+  prediction: eps  # eps | x0 (what the denoiser outputs); Maze2D: conf/experiment_task
   net: {kind: key_transformer, width: 128, n_layers: 4, n_heads: 4}   # hdiff/nets/keynets.py (or kind: temporal_unet)
   cond_dim: 64
   cond_hidden: 128
+  cond_freqs: 0      # Fourier features of the task vector (hdiff/nets/encoders.py MLP); 0: none
 eval: {every: 5000, n_tasks: 10, final_tasks: 100, closed_loop: true}
 checkpoint_every: 5000
 log_every: 100

@@ -13,9 +13,11 @@ upper:
   batch_size: 8
   lr: null         # null: experiment.lr
   n_steps: 4
+  prediction: eps  # eps | x0 (what the denoiser outputs); Maze2D: conf/experiment_task
   net: {kind: key_mlp, hidden: 32, n_blocks: 1}   # hdiff/nets/keynets.py (or kind: temporal_unet)
   cond_dim: 16
   cond_hidden: 32
+  cond_freqs: 0      # Fourier features of the task vector (hdiff/nets/encoders.py MLP); 0: none
 eval: {every: 3, n_tasks: 2, final_tasks: 3, closed_loop: false}
 checkpoint_every: 3
 log_every: 1

@@ -3,7 +3,7 @@ kind: hgpmp
 prediction: x0        # x0 of the residual τ0 − ξ (see residual); eps is available too
 residual: data        # τ0 − ξ (data) or its key-projected form (projected, KUKA): refines ξ; false: τ0
 inpaint: false         # start/goal enter as tight soft observations of the prior
-perturb: true          # (dC, dY) perturbation of the training keys (Alg. 2)
+perturb: true          # (dC, dY) perturbation of the training keys (Alg. 2); upper: the upper level's samples
 key_cond: true         # ablation: false drops the key features from the denoiser
 structured_noise: true # ablation: false corrupts with N(0, I) (conditioning only)
 calibrated_ky: true    # K_y and dY from the upper level's measured errors (false: conf/task values)

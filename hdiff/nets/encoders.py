@@ -1,7 +1,9 @@
 """Small MLP encoders for the UNet's conditioning vector.
 
 * :class:`MLP` maps a task vector ``(B, c)`` (start, goal, ...) to features; it is the
-  upper level's task encoder.
+  upper level's task encoder.  With ``n_freqs = k > 0`` it first expands each normalised
+  input x to ``[x, sin(pi f x), cos(pi f x)]``, ``f = 1, 2, ..., 2^(k-1)`` (Fourier
+  features: a maze's walls make the keys a high-frequency function of start and goal).
 * :class:`KeyEncoder` is the paper's "lightweight MLP over (Y, C)" (Sec. V-B) shared by
   Diffuser + KeyCond and hgpmp. Each key ``j`` with value ``y_j`` (normalised, m values)
   at time index ``c_j`` becomes the token
@@ -22,19 +24,22 @@ from torch import nn
 
 
 class MLP(nn.Module):
-    """``Linear -> Mish`` repeated ``n_layers`` times, then a linear map to ``out_dim``."""
+    """Optional Fourier features, then ``Linear -> Mish`` repeated ``n_layers`` times and a
+    linear map to ``out_dim`` (module docstring)."""
 
-    def __init__(self, in_dim: int, out_dim: int, hidden: int = 128, n_layers: int = 2) -> None:
+    def __init__(self, in_dim: int, out_dim: int, hidden: int = 128, n_layers: int = 2,
+                 n_freqs: int = 0) -> None:
         super().__init__()
-        if min(in_dim, out_dim, hidden) < 1 or n_layers < 1:
+        if min(in_dim, out_dim, hidden) < 1 or n_layers < 1 or n_freqs < 0:
             raise ValueError(
-                f"MLP needs positive sizes and n_layers >= 1, got in_dim={in_dim}, "
-                f"out_dim={out_dim}, hidden={hidden}, n_layers={n_layers}"
+                f"MLP needs positive sizes, n_layers >= 1 and n_freqs >= 0, got in_dim={in_dim}, "
+                f"out_dim={out_dim}, hidden={hidden}, n_layers={n_layers}, n_freqs={n_freqs}"
             )
         self.in_dim = in_dim
         self.out_dim = out_dim
+        self.register_buffer("freqs", math.pi * 2.0 ** torch.arange(n_freqs), persistent=False)
         layers: list[nn.Module] = []
-        width = in_dim
+        width = in_dim * (1 + 2 * n_freqs)
         for _ in range(n_layers):
             layers += [nn.Linear(width, hidden), nn.Mish()]
             width = hidden
@@ -44,6 +49,9 @@ class MLP(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.ndim != 2 or x.shape[1] != self.in_dim:
             raise ValueError(f"MLP input must have shape (B, {self.in_dim}), got {tuple(x.shape)}")
+        if len(self.freqs):
+            phase = (x[..., None] * self.freqs).flatten(1)
+            x = torch.cat([x, torch.sin(phase), torch.cos(phase)], dim=-1)
         return self.net(x)
 
 

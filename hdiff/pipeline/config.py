@@ -32,10 +32,18 @@ def validate(cfg: DictConfig) -> None:
     if float(method.get("mse_weight", 0.0)) > 0 and method.get("prediction", "x0") != "x0":
         raise ValueError("method.mse_weight > 0 needs method.prediction=x0 (the MSE term is "
                          "on the predicted x0); set method.mse_weight=0 for eps.")
+    perturb = method.get("perturb", True)
+    if not (isinstance(perturb, bool) or perturb == "upper"):
+        raise ValueError(f"method.perturb must be true (Alg. 2's dC, dY), false or 'upper' "
+                         f"(the upper level's own samples), got {perturb!r}.")
     gp = method.get("gp")
     if gp is not None:
         if gp.qc != "auto" and not all(float(q) > 0 for q in _as_list(gp.qc)):
             raise ValueError(f"method.gp.qc must be 'auto' or positive, got {gp.qc}.")
+    up_pred = cfg.experiment.upper.get("prediction", "eps")
+    if up_pred not in PREDICTIONS:
+        raise ValueError(f"experiment.upper.prediction must be one of {PREDICTIONS}, got "
+                         f"{up_pred!r}.")
     _check_sizes(cfg)
     for key, lr in (("experiment.lr", cfg.experiment.lr),
                     ("experiment.upper.lr", cfg.experiment.upper.get("lr"))):
@@ -56,7 +64,8 @@ def validate(cfg: DictConfig) -> None:
 #: integer keys and their least value; a missing optional key is skipped
 SIZES = {"experiment.steps": 1, "experiment.batch_size": 1, "experiment.upper.batch_size": 1,
          "experiment.checkpoint_every": 0, "experiment.log_every": 1,
-         "experiment.num_workers": 0, "experiment.eval.every": 0, "threads": 1}
+         "experiment.num_workers": 0, "experiment.upper.cond_freqs": 0,
+         "experiment.eval.every": 0, "threads": 1}
 
 
 def _check_sizes(cfg: DictConfig) -> None:
@@ -105,7 +114,8 @@ def upper_config(cfg: DictConfig, stats: dict[str, Any]) -> dict[str, Any]:
         "task": _container(cfg.task),
         "model": {"net": _container(up.net), "n_steps": int(up.n_steps),
                   "cond_dim": int(up.cond_dim), "cond_hidden": int(up.cond_hidden),
-                  "prediction": "eps"},
+                  "cond_freqs": int(up.get("cond_freqs", 0)),
+                  "prediction": str(up.get("prediction", "eps"))},
         "optim": {"lr": float(lr), "ema": _container(cfg.experiment.ema)},
         "stats": stats, "seed": int(cfg.seed),
     }

@@ -14,22 +14,29 @@ from typing import Any
 import numpy as np
 import torch
 
+from hdiff.pipeline.selection import best, check_select_n, repeat, take
 from hdiff.tracking import log_denoising_chain, open_recording
 
 
 def plan_tasks(planner, conditions: dict[str, np.ndarray], seed: int = 0,
                return_chain: bool = False, sample_steps: int | None = None,
                eta: float = 0.0, start_step: int | None = None,
-               upper_steps: int | None = None, upper_eta: float = 1.0) -> dict[str, Any]:
+               upper_steps: int | None = None, upper_eta: float = 1.0,
+               select_n: int | None = None) -> dict[str, Any]:
     """Run the upper level (if any) and the lower level on ``conditions``; the lower level
     with ``sample_steps`` denoiser calls (structured DDIM, noise scale ``eta``) or, when
     None, its full ancestral chain; ``start_step`` truncates the DDIM chain;
     ``upper_steps`` likewise samples the upper level with that many DDIM calls of noise
-    scale ``upper_eta``."""
+    scale ``upper_eta``; ``select_n = N`` keeps the best of N candidates per task
+    (:mod:`hdiff.pipeline.selection`).  Besides the plans it returns ``upper_samples`` and
+    ``lower_samples``, the key sets and trajectories drawn per task (the compute)."""
+    n = check_select_n(select_n)
     gen = torch.Generator().manual_seed(seed)
     t0 = time.perf_counter()
+    b = len(conditions["upper_cond"])
+    cond = repeat(conditions, n) if n > 1 else conditions
     extras: dict[str, np.ndarray] = {}
-    keys = None
+    keys, per_task = None, n
     if planner.needs_upper:
         if planner.upper is None:
             raise ValueError(f"{planner.name} needs its upper level; train it with hdiff-train "
@@ -37,21 +44,34 @@ def plan_tasks(planner, conditions: dict[str, np.ndarray], seed: int = 0,
         if upper_steps is not None:
             _check_upper_steps(planner.upper, upper_steps)
         extras["upper"] = planner.upper.to(planner.device).sample(
-            conditions["upper_cond"], gen, sample_steps=upper_steps, eta=upper_eta)
-        keys = planner.task.keys_from_upper(extras["upper"], conditions)
+            cond["upper_cond"], gen, sample_steps=upper_steps, eta=upper_eta)
+        keys = planner.task.keys_from_upper(extras["upper"], cond)
+        xi = planner.prior_mean(keys) if n > 1 else None
+        if xi is not None:   # select key sets by their ξ; the lower level plans once per task
+            pick, costs = best(planner.task.selection_cost(xi, cond), n)
+            extras["selection_cost"] = costs
+            keys, extras["upper"] = take(keys, pick, b * n), extras["upper"][pick]
+            cond, per_task = conditions, 1
         extras.update({k: np.asarray(v) for k, v in keys.items()})
-    out = planner.plan(conditions, keys, gen, return_chain=return_chain,
+    out = planner.plan(cond, keys, gen, return_chain=return_chain,
                        sample_steps=sample_steps, eta=eta, start_step=start_step)
-    seconds = time.perf_counter() - t0
     if out["extra"] is not None:  # single-level planners' own upper-target channels
         extras["upper"] = out["extra"].cpu().numpy().squeeze(-1)
     if out["prior_mean"] is not None:
         extras["prior_mean"] = out["prior_mean"].cpu().numpy()
     traj = out["traj"].cpu().numpy()
+    chain = None if out["chain"] is None else out["chain"].cpu().numpy()
+    if per_task > 1:     # select among the B·N full plans
+        pick, costs = best(planner.task.selection_cost(traj, cond), n)
+        extras = {**take(extras, pick, b * n), "selection_cost": costs}
+        traj = traj[pick]
+        chain = None if chain is None else chain[:, pick]
+    seconds = time.perf_counter() - t0
     plans = planner.task.make_plans(traj, conditions, extras)
-    chain = out["chain"]
-    return {"plans": plans, "chain": None if chain is None else chain.cpu().numpy(),
-            "seconds_per_plan": seconds / len(traj)}
+    if "selection_cost" in extras:   # (B, N): every candidate's cost, for re-scoring
+        plans["selection_cost"] = extras["selection_cost"].astype(np.float32)
+    return {"plans": plans, "chain": chain, "seconds_per_plan": seconds / b,
+            "upper_samples": n if planner.needs_upper else 0, "lower_samples": per_task}
 
 
 def _check_upper_steps(upper, upper_steps: int) -> None:

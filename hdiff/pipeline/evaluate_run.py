@@ -10,6 +10,11 @@ An evaluation is its own MLflow run holding ``eval/*`` metrics and the artifacts
 * ``reeval``: hdiff-eval on a training run that has a finished final evaluation; a child
   of the training run (``hdiff.reeval_of``) without its sweep tags, leaving
   ``hdiff.eval_run`` as it was. Run name ``<task>/<method>/reeval <settings>``.
+* ``selection``: an evaluation with ``planner.select_n = N`` (the best of N candidates
+  per task, :mod:`hdiff.pipeline.selection`) of a training run, by hdiff-train or
+  hdiff-eval: a child of the training run with its sweep tags, its own table row
+  (``<method>+select<N>``); the training run's ``hdiff.selection_run.<N>`` names it and
+  ``hdiff.eval_run`` stays as it was. Run name ``<task>/<method>/selection select_n=N``.
 * ``upper_pair``: hdiff-eval with ``upper_run=``, a run of its own (``hdiff.lower_run``,
   ``hdiff.upper_run``). Run name ``<task>/<method>/upper_pair upper_run=<id> <settings>``.
 
@@ -52,6 +57,8 @@ FINAL = "final"
 REEVAL = "reeval"
 #: hdiff-eval with ``upper_run=``: the lower level with another upper level
 UPPER_PAIR = "upper_pair"
+#: an evaluation with ``planner.select_n`` of a training run (its own table row)
+SELECTION = "selection"
 
 #: conf/planner/ancestral.yaml's sampler settings (``select_n``: off where a config has none)
 SAMPLER_DEFAULTS = {"sample_steps": None, "upper_steps": None, "eta": 0.0,
@@ -122,6 +129,11 @@ def _rule_upper(planner, ref: dict[str, Any], cfg: DictConfig) -> RuleUpper:
     return rule_upper(ref["run_id"], planner.task, Path(cfg.data_dir), cfg)[0]
 
 
+def selection_tag(select_n) -> str:
+    """The training run's tag that names its selection evaluation with ``select_n``."""
+    return f"{TAG}selection_run.{select_n}"
+
+
 def sampler_settings(cfg: DictConfig) -> dict[str, Any]:
     """The evaluation's sampler settings: ``cfg.planner`` over :data:`SAMPLER_DEFAULTS`."""
     given = cfg.get("planner") or {}
@@ -166,11 +178,11 @@ def evaluation_tags(planner, cfg: DictConfig, kind: str, settings: dict[str, Any
 
 def inherited_tags(train_run, kind: str) -> dict[str, str]:
     """The tags of ``train_run`` that its evaluation of ``kind`` copies: :data:`INHERITED`,
-    and for a final evaluation also the sweep's (``hdiff.sweep``, ``hdiff.sweep.<name>``),
-    so that only the final evaluation belongs to the sweep."""
+    and for a final or selection evaluation also the sweep's (``hdiff.sweep``,
+    ``hdiff.sweep.<name>``), so that a re-evaluation never belongs to the sweep."""
     def copied(key: str) -> bool:
         sweep = key == f"{TAG}sweep" or key.startswith(f"{TAG}sweep.")
-        return key in INHERITED or (sweep and kind == FINAL)
+        return key in INHERITED or (sweep and kind in (FINAL, SELECTION))
 
     return {k: v for k, v in train_run.data.tags.items() if copied(k)}
 
@@ -199,7 +211,7 @@ def _plan_and_score(planner, cfg: DictConfig, n_tasks: int, settings: dict[str, 
                         sample_steps=None if steps is None else int(steps),
                         eta=float(settings["eta"]), start_step=settings["start_step"],
                         upper_steps=None if upper_steps is None else int(upper_steps),
-                        upper_eta=float(settings["upper_eta"]))
+                        upper_eta=float(settings["upper_eta"]), select_n=settings["select_n"])
     closed_loop = bool(cfg.experiment.eval.get("closed_loop", False))
     return result, metrics_of(planner, result, closed_loop=closed_loop)
 
@@ -212,6 +224,8 @@ def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks
     or a re-evaluation), or a run of its own in ``cfg.mlflow_experiment``; ``tags`` are
     added to the run's."""
     settings = sampler_settings(cfg)
+    if settings["select_n"] is not None and train_run_id is not None and kind != UPPER_PAIR:
+        kind = SELECTION
     loop = " and closed loop" if cfg.experiment.eval.get("closed_loop", False) else ""
     print(f"[hdiff] {kind} evaluation of {planner.task.cfg.name}/{planner.name}: planning and "
           f"scoring {n_tasks} tasks open loop{loop} ...", flush=True)
@@ -236,8 +250,9 @@ def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks
     for path in write_artifacts(planner, result, out_dir).values():
         log_file(mlc, run_id, path)
     retry_locked(lambda: mlc.set_terminated(run_id))
-    if train_run_id is not None and kind == FINAL:
-        retry_locked(lambda: mlc.set_tag(train_run_id, f"{TAG}eval_run", run_id))
+    if train_run_id is not None and kind in (FINAL, SELECTION):
+        key = selection_tag(settings["select_n"]) if kind == SELECTION else f"{TAG}eval_run"
+        retry_locked(lambda: mlc.set_tag(train_run_id, key, run_id))
     print(f"[hdiff] evaluation run {run_id} ({name}): "
           + ", ".join(f"{k.split('/')[-1]}={v:.4g}" for k, v in metrics.items()))
     if kind == REEVAL:

@@ -37,7 +37,7 @@ from hdiff.pipeline.callbacks import (
 )
 from hdiff.pipeline.config import lower_config, upper_config, validate
 from hdiff.pipeline.data import load_dataset
-from hdiff.pipeline.evaluate_run import evaluate_and_log, resolve_model
+from hdiff.pipeline.evaluate_run import evaluate_and_log, resolve_model, selection_tag
 from hdiff.pipeline.sweep import exclusive, sweep_parent
 from hdiff.pipeline.upper_report import report_upper, rule_upper
 from hdiff.planners import checkpoints
@@ -312,8 +312,9 @@ def run_training(cfg: DictConfig) -> dict[str, Any]:
                            "upper_run_id": upper_ref["run_id"] if upper_ref else None}
     if global_rank() > 0:   # rank 0 evaluates
         return {**out, "train_run_id": None}
-    done = ref["reused"] and (
-        f"{TAG}eval_run" in get_run(ref["run_id"], cfg.tracking_uri).data.tags)
+    select_n = (cfg.get("planner") or {}).get("select_n")
+    names = selection_tag(select_n) if select_n is not None else f"{TAG}eval_run"
+    done = ref["reused"] and names in get_run(ref["run_id"], cfg.tracking_uri).data.tags
     if cfg.experiment.eval.final_tasks and not done:
         module = checkpoints.load(Path(ref["model"]), expect_task=cfg.task.name)
         if upper is not None:

@@ -194,7 +194,10 @@ class LowerPlanner(DiffusionModule):
         if self.needs_upper:
             cal = self.calibration()
             batch = {**batch, "key_var": self.key_variances(batch["key_var"], cal)}
-            if self.config["method"].get("perturb", True):
+            perturb = self.config["method"].get("perturb", True)
+            if perturb == "upper":
+                batch = self.task.with_upper_keys(batch, self._upper_keys(batch["upper_cond"]))
+            elif perturb:
                 batch = self.task.perturb_keys(batch, self._perturb_gen, cal)
         traj, mask, values = self._with_extra(batch["traj"], batch["upper_target"],
                                               batch["inpaint_mask"], batch["inpaint_values"])
@@ -224,6 +227,17 @@ class LowerPlanner(DiffusionModule):
             loss = loss + weight * mse
         return self._log_loss("train/loss", loss)
 
+    def _upper_keys(self, upper_cond: torch.Tensor) -> torch.Tensor:
+        """``method.perturb = upper``: one sample of the attached upper level per training
+        window, so the lower level trains on keys that err the way the upper level's do
+        (waypoints on the wrong side of a wall, not only Gaussian jitter)."""
+        upper = getattr(self, "upper", None)
+        if upper is None:
+            raise ValueError("method.perturb=upper trains on the upper level's samples, but no "
+                             "upper level is attached; train through hdiff-train.")
+        samples = upper.sample(upper_cond.cpu().numpy(), self._perturb_gen)
+        return torch.as_tensor(samples, dtype=torch.float32, device=upper_cond.device)
+
     # ---- planning (Alg. 3) -------------------------------------------------------------
     @torch.no_grad()
     def plan(self, conditions: dict[str, np.ndarray], keys: dict[str, np.ndarray] | None,
@@ -243,14 +257,7 @@ class LowerPlanner(DiffusionModule):
         if self.extra:
             _, mask, values = self._with_extra(None, torch.zeros(n, h, self.extra, device=dev),
                                                mask, values)
-        nkeys = None
-        if keys is not None:
-            nkeys = self.normalize_keys(keys["key_times"],
-                                        torch.as_tensor(keys["key_values"], dtype=torch.float32,
-                                                        device=dev),
-                                        self.key_variances(keys["key_var"],
-                                                           self.calibration()))
-        prior = self.make_prior(nkeys) if nkeys is not None else None
+        nkeys, prior = self._keys_and_prior(keys)
         x, chain = self.reverse(prior, nkeys, conditions, mask, values, generator,
                                 return_chain, sample_steps, eta, start_step)
         world = self.normalizer.inverse(x)
@@ -259,6 +266,28 @@ class LowerPlanner(DiffusionModule):
         return {"traj": world[..., :d], "extra": world[..., d:] if self.extra else None,
                 "chain": None if chain is None else self.normalizer.inverse(chain)[..., :d],
                 "prior_mean": None if xi is None else xi[..., :d]}
+
+    def _keys_and_prior(self, keys: dict[str, np.ndarray] | None):
+        """The normalised key states and the corruption prior they give (None, None
+        without keys)."""
+        if keys is None:
+            return None, None
+        nkeys = self.normalize_keys(keys["key_times"],
+                                    torch.as_tensor(keys["key_values"], dtype=torch.float32,
+                                                    device=self.device),
+                                    self.key_variances(keys["key_var"], self.calibration()))
+        return nkeys, self.make_prior(nkeys)
+
+    @torch.no_grad()
+    def prior_mean(self, keys: dict[str, np.ndarray]) -> np.ndarray | None:
+        """ξ (B, H, d) in world units for world-unit ``keys`` (eq. 8), without a denoiser
+        call; None for a planner without a prior.  Selection scores key sets by it."""
+        _, prior = self._keys_and_prior(keys)
+        if prior is None:
+            return None
+        xi = prior.mean.to(dtype=torch.float32, device=self.device)
+        d = self.normalizer.scale.shape[0] - self.extra
+        return self.normalizer.inverse(xi)[..., :d].cpu().numpy()
 
     def reverse(self, prior, keys, conditions, mask, values, generator, return_chain,
                 sample_steps=None, eta=0.0, start_step=None

@@ -59,7 +59,8 @@ class UpperPlanner(DiffusionModule):
         self.cond_norm = MinMaxNormalizer(stats["cond_min"], stats["cond_max"], eps=1e-2)
         self.target_shape = tuple(stats["upper_shape"])
         channels = self.target_shape[-1] if len(self.target_shape) == 2 else 1
-        cond = MLP(len(stats["cond_min"]), model["cond_dim"], hidden=model["cond_hidden"])
+        cond = MLP(len(stats["cond_min"]), model["cond_dim"], hidden=model["cond_hidden"],
+                   n_freqs=int(model.get("cond_freqs", 0)))
         net = build_upper_net(model["net"], self.target_shape[0], channels, model["cond_dim"])
         self.denoiser = UpperDenoiser(net, cond)
         self.diffusion = StructuredDiffusion(model["n_steps"], model.get("schedule", "cosine"),

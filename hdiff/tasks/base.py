@@ -83,6 +83,13 @@ class Task(ABC):
         """Average roughness of the training data: the reference line of the AR curves."""
 
     @abstractmethod
+    def with_upper_keys(self, batch: dict[str, torch.Tensor], upper: torch.Tensor
+                        ) -> dict[str, torch.Tensor]:
+        """The batch with its key states replaced by upper-level samples ``upper`` (world
+        units, the shape of ``upper_target``): ``method.perturb = upper``.  Default: none."""
+        raise ValueError(f"method.perturb=upper is not available on task {self.name}; use "
+                         "method.perturb=true (Alg. 2's dC, dY)")
+
     def perturb_keys(self, batch: dict[str, torch.Tensor], generator: torch.Generator,
                      calibration: dict[str, Any] | None = None) -> dict[str, torch.Tensor]:
         """Apply the (dC, dY) perturbation of Alg. 2 to a collated batch: the configured
@@ -133,6 +140,12 @@ class Task(ABC):
     @abstractmethod
     def cost(self, traj: torch.Tensor, conditions: dict[str, torch.Tensor]) -> torch.Tensor:
         """Differentiable task cost (B,) of world-unit trajectories (EDMP guidance)."""
+
+    def selection_cost(self, traj: np.ndarray, conditions: dict[str, np.ndarray]) -> np.ndarray:
+        """(B,) what ``planner.select_n`` minimises over candidate trajectories (world units,
+        :mod:`hdiff.pipeline.selection`); default: :meth:`cost`, EDMP's."""
+        with torch.no_grad():
+            return self.cost(torch.as_tensor(traj, dtype=torch.float32), conditions).numpy()
 
     # ---- pictures --------------------------------------------------------------------
     @abstractmethod

@@ -51,3 +51,19 @@ def test_key_encoder_rejects_bad_times() -> None:
         enc(y, torch.zeros(2, 3))
     with pytest.raises(ValueError, match=r"\(B, 3, 2\)"):
         enc(torch.randn(2, 4, 2), torch.zeros(2, 4, dtype=torch.long))
+
+
+def test_mlp_fourier_features_are_sin_and_cos_of_octaves() -> None:
+    """n_freqs = k: the first layer sees [x, sin(pi f x), cos(pi f x)], f = 1, 2, .., 2^(k-1)."""
+    net = MLP(2, 3, hidden=8, n_freqs=3)
+    assert net.net[0].in_features == 2 * (1 + 2 * 3)
+    seen = {}
+    net.net[0].register_forward_hook(lambda _m, inp, _out: seen.update(x=inp[0]))
+    x = torch.tensor([[0.25, -0.5], [1.0, 0.1]])
+    net(x)
+    phase = torch.stack([torch.pi * f * x for f in (1.0, 2.0, 4.0)], dim=-1).flatten(1)
+    want = torch.cat([x, torch.sin(phase), torch.cos(phase)], dim=-1)
+    assert torch.allclose(seen["x"], want, atol=1e-6)
+    assert MLP(2, 3, hidden=8).net[0].in_features == 2          # default: no features
+    with pytest.raises(ValueError, match="n_freqs"):
+        MLP(2, 3, n_freqs=-1)

@@ -311,7 +311,7 @@ def test_bench_sampling_runs_every_method_at_few_calls(workdir, trained, tmp_pat
             "--scale", "smoke", "--tracking-uri", f"sqlite:///{workdir / 'mlflow.db'}",
             "--runs-dir", str(workdir / "runs"), "--calls", "full", "2", "1",
             "--n-tasks", "2", "--latency-repeats", "1", "--truncate", "2",
-            "--upper-calls", "full", "2", "--out", str(tmp_path)]
+            "--upper-calls", "full", "2", "--select-n", "1", "3", "--out", str(tmp_path)]
     old = sys.argv
     sys.argv = [str(BENCH_DIR / "sampling.py"), *argv[1:]]
     try:
@@ -344,6 +344,15 @@ def test_bench_sampling_runs_every_method_at_few_calls(workdir, trained, tmp_pat
                  "upper_heldout/k2/eta0/waypoint_collision_rate",
                  "upper_heldout/full/pos_error"):
         assert name in run.data.metrics
+    with (tmp_path / "selection.csv").open() as fh:   # calls per plan, both levels (smoke: 4)
+        calls = {(r["method"], r["select_n"]): (r["upper_denoiser_calls"],
+                                                r["lower_denoiser_calls"])
+                 for r in csv.DictReader(fh)}
+    assert calls[("hgpmp", "3")] == ("12", "4")        # 3 key sets, ranked by ξ; 1 plan
+    assert calls[("gp_mean", "3")] == ("12", "0")
+    assert calls[("diffuser_keycond", "3")] == ("12", "12")   # no prior: 3 full plans
+    assert calls[("diffuser", "3")] == ("0", "12") and calls[("diffuser", "1")] == ("0", "4")
+    assert "selection/hgpmp/n3/success_rate" in run.data.metrics
     heldout = (tmp_path / "upper_heldout.md").read_text()
     assert "| full | — |" in heldout and "| 2 | 0.0 |" in heldout and "| 2 | 1.0 |" in heldout
 
@@ -376,3 +385,24 @@ def test_upper_level_samples_with_the_requested_number_of_calls(workdir, trained
     assert not np.allclose(few["plans"]["waypoints"], full["plans"]["waypoints"])
     with pytest.raises(ValueError, match="planner.upper_steps=99.*choose 1"):
         plan_tasks(planner, conditions, upper_steps=99)
+
+
+def test_lower_level_can_train_on_the_upper_levels_own_samples(workdir, trained):
+    """ablation=upper_keys (method.perturb=upper): every training window's waypoints are a
+    sample of the attached upper level; the run trains, is its own run, and the task swaps
+    exactly the waypoints (start, goal and key times stay)."""
+    from hdiff.planners import checkpoints
+    from hdiff.tasks import get_task
+
+    out = run_training(make_cfg(workdir, "method=hgpmp", "ablation=upper_keys"))
+    assert out["train_run_id"] != trained["hgpmp"]["train_run_id"]
+    model = checkpoints.load(Path(out["model"]))
+    assert model.config["method"]["perturb"] == "upper"
+    task = get_task(make_cfg(workdir).task)
+    batch = {"key_values": torch.zeros(2, 10, 4), "key_times": torch.arange(10).repeat(2, 1)}
+    swapped = task.with_upper_keys(batch, torch.full((2, 8, 4), 7.0))
+    assert torch.all(swapped["key_values"][:, 1:-1] == 7.0)
+    assert torch.all(swapped["key_values"][:, [0, -1]] == 0.0)
+    assert torch.all(batch["key_values"] == 0.0)                     # the input is kept
+    with pytest.raises(ValueError, match="method.perturb must be"):
+        run_training(make_cfg(workdir, "method=hgpmp", "method.perturb=gauss"))

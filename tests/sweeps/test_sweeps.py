@@ -153,3 +153,27 @@ def test_launch_grid_takes_the_command_line_values():
     params = OmegaConf.create({"task": "a,b,c", "method": "x,y", "seed": "0,1,2"})
     grid = launch_grid(params, ["task=a,c", "experiment=cpu", "seed=0", "+extra=1,2"])
     assert grid == {"task": "a,c", "method": "x,y", "seed": "0", "extra": "1,2"}
+
+
+def test_maze_cpu_upper_levels_are_set_per_maze():
+    """conf/experiment_task/cpu_maze2d_{medium,large}.yaml: their upper levels predict x0,
+    see Fourier features of start and goal and train longer at lr 1e-3 (chosen on held-out
+    windows, results/cpu/README.md); umaze keeps cpu.yaml's eps upper level, so its Table I
+    runs stay valid; the lower levels are cpu.yaml's on every maze."""
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        umaze = compose("train", overrides=["task=maze2d_umaze", "experiment=cpu"])
+        assert upper_config(umaze, {})["model"]["prediction"] == "eps"
+        assert upper_config(umaze, {})["model"]["cond_freqs"] == 0
+        for maze, steps in (("medium", 40000), ("large", 60000)):
+            cfg = compose("train", overrides=[f"task=maze2d_{maze}", "experiment=cpu",
+                                              "method=hgpmp"])
+            validate(cfg)
+            up = upper_config(cfg, {})
+            assert (up["model"]["prediction"], up["model"]["cond_freqs"]) == ("x0", 4)
+            assert (cfg.experiment.upper.steps, up["optim"]["lr"]) == (steps, 1e-3)
+            assert lower_config(cfg, {})["optim"] == lower_config(umaze, {})["optim"]
+        for bad, match in (("experiment.upper.prediction=v", "experiment.upper.prediction"),
+                           ("experiment.upper.cond_freqs=-1", "experiment.upper.cond_freqs")):
+            cfg = compose("train", overrides=["task=maze2d_medium", "experiment=cpu", bad])
+            with pytest.raises(ValueError, match=match):
+                validate(cfg)

@@ -24,7 +24,13 @@ from hdiff.tasks.maze2d.cost import collision_cost
 from hdiff.tasks.maze2d.datagen import Episode, GeneratorConfig, simulate, split_episodes
 from hdiff.tasks.maze2d.graph_keys import graph_waypoints
 from hdiff.tasks.maze2d.layouts import Maze
-from hdiff.tasks.maze2d.metrics import run_closed_loop, score, success, waypoint_report
+from hdiff.tasks.maze2d.metrics import (
+    max_penetration,
+    run_closed_loop,
+    score,
+    success,
+    waypoint_report,
+)
 from hdiff.tasks.maze2d.physics import DT
 from hdiff.tasks.maze2d.plotting import draw_maze, log_rerun, plot_plans
 from hdiff.tasks.maze2d.windows import (
@@ -232,6 +238,15 @@ class Maze2DTask(Task):
         stats = {**self.statistics(data_dir), "dataset_id": self._dataset_id(Path(data_dir))}
         return WindowDataset(segs, self.spec, stats)
 
+    def with_upper_keys(self, batch: dict[str, torch.Tensor], upper: torch.Tensor
+                        ) -> dict[str, torch.Tensor]:
+        """The waypoints (positions and velocities) replaced by ``upper`` (B, n_wp, 4); the
+        start, the goal and the key times stay."""
+        out = dict(batch)
+        out["key_values"] = batch["key_values"].clone()
+        out["key_values"][:, 1:-1] = upper.to(batch["key_values"])
+        return out
+
     def perturb_keys(self, batch: dict[str, torch.Tensor], generator: torch.Generator,
                      calibration: dict[str, Any] | None = None) -> dict[str, torch.Tensor]:
         """(C + dC, Y + dY) on the waypoints (Alg. 2); start and goal stay untouched.
@@ -382,6 +397,11 @@ class Maze2DTask(Task):
 
     def cost(self, traj: torch.Tensor, conditions: dict[str, torch.Tensor]) -> torch.Tensor:
         return collision_cost(self.maze, traj)
+
+    def selection_cost(self, traj: np.ndarray, conditions: dict[str, np.ndarray]) -> np.ndarray:
+        """The scorer's own wall check: the deepest penetration of the swept ball along
+        each densified path (:func:`metrics.max_penetration`); 0 for a collision-free plan."""
+        return max_penetration(self.maze, np.asarray(traj)[..., :2])
 
     # ---- pictures --------------------------------------------------------------------
     def trajectory_points(self, traj: np.ndarray) -> np.ndarray:
