@@ -28,7 +28,7 @@ from analysis.stats import t_interval  # noqa: E402
 METRICS = {"roughness": ("eval/roughness", "AR"), "success": ("eval/success_rate", "SR")}
 DATASET_AR = "eval/dataset_roughness"
 COLORS = {"diffuser": "tab:blue", "diffuser_keycond": "tab:green", "edmp": "tab:purple",
-          "hgpmp": "tab:red", "gp_mean": "tab:gray"}
+          "hgpmp": "tab:red", "gp_mean": "tab:gray", "data": "black"}
 
 
 @dataclass

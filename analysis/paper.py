@@ -13,6 +13,7 @@ METHOD_LABELS: dict[str, str] = {
     "edmp": "EDMP",
     "hgpmp": "Hierarchical GPMP",
     "gp_mean": "GP mean ξ (no network)",
+    "data": "Data (held-out windows)",
 }
 
 TASK_LABELS: dict[str, str] = {

@@ -73,14 +73,17 @@ class UpperPlanner(DiffusionModule):
         return self.config.get("calibration")
 
     def training_step(self, batch: dict[str, torch.Tensor], _idx: int) -> torch.Tensor:
+        return self._log_loss("upper/loss", self.loss(batch))
+
+    def loss(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The DDPM loss of a batch (noise N(0, I), a uniform step i per item)."""
         x0 = self.target_norm(as_sequence(batch["upper_target"]))
         cond = self.cond_norm(batch["upper_cond"])
         n = x0.shape[0]
         i = torch.randint(1, self.diffusion.n_steps + 1, (n,), device=x0.device)
         noise = torch.randn_like(x0)
         x_i = self.diffusion.q_sample(x0, i, None, noise=noise)
-        loss = self.diffusion.loss(self.denoiser(x_i, i, cond), x0, i, None, noise=noise)
-        return self._log_loss("upper/loss", loss.mean())
+        return self.diffusion.loss(self.denoiser(x_i, i, cond), x0, i, None, noise=noise).mean()
 
     @torch.no_grad()
     def sample(self, upper_cond: np.ndarray, generator: torch.Generator | None = None,

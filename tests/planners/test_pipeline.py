@@ -406,3 +406,45 @@ def test_lower_level_can_train_on_the_upper_levels_own_samples(workdir, trained)
     assert torch.all(batch["key_values"] == 0.0)                     # the input is kept
     with pytest.raises(ValueError, match="method.perturb must be"):
         run_training(make_cfg(workdir, "method=hgpmp", "method.perturb=gauss"))
+
+
+def test_data_row_plans_each_tasks_own_held_out_window(workdir, trained):
+    """method=data: nothing trains; its plans are the evaluation tasks' reference windows,
+    scored by the same rule (the ceiling row)."""
+    from hdiff.pipeline.evaluate import plan_tasks
+    from hdiff.planners import checkpoints
+
+    out = run_training(make_cfg(workdir, "method=data"))
+    planner = checkpoints.load(Path(out["model"]))
+    task = planner.task
+    cond = task.eval_conditions(3, int(task.cfg.eval.seed))
+    plans = plan_tasks(planner, cond)["plans"]
+    np.testing.assert_allclose(plans["positions"], cond["reference"][..., :2], atol=1e-5)
+    own = task.make_plans(cond["reference"], cond, {})
+    got, want = task.score(plans, closed_loop=False), task.score(own, closed_loop=False)
+    assert got == pytest.approx(want, rel=1e-5)    # float32 round trip through the normaliser
+    mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
+    assert mlc.get_run(out["eval_run_id"]).data.tags["hdiff.method"] == "data"
+
+
+def test_bench_upper_level_reports_held_out_figures_as_it_trains(workdir, trained, tmp_path):
+    import csv
+    import runpy
+    import sys
+
+    from hdiff.cli.bench import BENCH_DIR
+
+    old = sys.argv
+    sys.argv = [str(BENCH_DIR / "upper_level.py"), "--task", "maze2d_umaze", "--experiment",
+                "smoke", "--steps", "6", "--evals", "3", "6", "--n-windows", "5",
+                "--data-dir", str(workdir / "data"), "--out", str(tmp_path), "--",
+                "experiment.upper.prediction=x0", "experiment.upper.cond_freqs=2"]
+    try:
+        runpy.run_path(sys.argv[0], run_name="__main__")
+    finally:
+        sys.argv = old
+    with (tmp_path / "upper_level.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["step"] for r in rows] == ["3", "6"]
+    for r in rows:
+        assert 0 <= float(r["waypoint_collision_rate"]) <= 1 and float(r["line_error"]) > 0

@@ -27,7 +27,14 @@ TRAIN = str(Path(sys.executable).parent / "hdiff-train")
 def jobs(name: str) -> list[list[str]]:
     """The override list of every job of a sweep file (fixed keys + one grid point)."""
     spec = OmegaConf.load(SWEEPS / f"{name}.yaml")
-    fixed = [f"{k}={v}" for k, v in spec.items() if k not in {"defaults", "hydra"}]
+    def flat(node, prefix=""):   # nested keys (planner: {select_n: 8}) as dotted overrides
+        for k, v in node.items():
+            if OmegaConf.is_dict(v):
+                yield from flat(v, f"{prefix}{k}.")
+            else:
+                yield f"{prefix}{k}={v}"
+
+    fixed = list(flat({k: v for k, v in spec.items() if k not in {"defaults", "hydra"}}))
     params = spec.hydra.sweeper.params
     axes = [[f"{k}={v}" for v in str(vals).split(",")] for k, vals in params.items()]
     return [fixed + list(point) for point in itertools.product(*axes)]
