@@ -6,7 +6,10 @@ evaluated in closed loop), ``executed`` (KUKA: geometric and executed success),
 and ``missing`` as ``.md`` and ``.tex``;
 ``runs.csv`` (one row per finished job, :mod:`analysis.export`), and with ``plans_dir``
 every job's ``plans.npz``;
-``training_efficiency.png/.pdf`` with the plotted numbers in ``training_efficiency.csv``;
+``monitor_curves.png/.pdf`` (the 10-task monitor every ``experiment.eval.every`` steps)
+with its numbers in ``monitor_curves.csv``; ``training_efficiency.png/.pdf``,
+``training_efficiency.csv`` and ``steps_to_threshold.md`` from the saved 100-task points
+(:mod:`analysis.efficiency`, runs trained with ``experiment.eval.curve_points``);
 per task ``velocity_consistency_<task>``, ``samples_<task>`` and
 ``denoising_<task>`` (``.png``/``.pdf``); and ``report.md``, which gathers all of them.
 A part that cannot be made (no runs for it yet, an artifact missing) is skipped with a note
@@ -25,6 +28,7 @@ from pathlib import Path
 
 from analysis.ablations import ablation_table
 from analysis.curves import collect_curves, plot_training_efficiency, write_curves_csv
+from analysis.efficiency import write_efficiency
 from analysis.export import export_plans, write_rows
 from analysis.missing import missing_table
 from analysis.paper import method_label, order_methods, task_family, task_label
@@ -46,7 +50,7 @@ from analysis.table_velocity import per_plan_velocity_mae, velocity_table
 from analysis.tables import Table
 from hdiff.tracking import client, log_file
 
-PARTS = ("table1", "table2", "curves", "qualitative", "ablations")
+PARTS = ("table1", "table2", "curves", "training_efficiency", "qualitative", "ablations")
 ARTIFACT_DIR = "report"
 
 
@@ -126,9 +130,9 @@ def _curves(runs: RunSet, report: Report) -> None:
         report.notes.append("Training-efficiency figure skipped: no training run logged "
                             "eval/roughness or eval/success_rate yet.")
         return
-    stem = report.out_dir / "training_efficiency"
+    stem = report.out_dir / "monitor_curves"
     paths = plot_training_efficiency(curves, dataset_ar, stem,
-                                     title="AR and SR over training")
+                                     title="AR and SR over training (the 10-task monitor)")
     report.figures += paths
     report.files += paths + [write_curves_csv(curves, stem.with_suffix(".csv"))]
 
@@ -203,6 +207,11 @@ def build_report(runs: RunSet, out_dir: str | Path, what: Sequence[str] = PARTS,
             _table(report, ablation_table(runs), reads)
         if "curves" in parts:
             _curves(runs, report)
+        if "training_efficiency" in parts:
+            paths, notes = write_efficiency(runs, report.out_dir)
+            report.figures += [p for p in paths if p.suffix == ".png"]
+            report.files += paths
+            report.notes += notes
         if "qualitative" in parts:
             _qualitative(runs, cache, report)
         if plans_dir is not None:

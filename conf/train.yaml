@@ -16,6 +16,7 @@ tracking_uri: null          # null: $MLFLOW_TRACKING_URI, else sqlite:///mlflow.
 mlflow_experiment: hdiff
 runs_dir: runs              # checkpoints and model files: <runs_dir>/<run id>/
 upper_run: null             # reuse an upper level: its run id or planner.pt path
+reuse_weights: true         # EDMP evaluates a finished identical Diffuser network instead of training one (hdiff/pipeline/reuse.py)
 resume: false               # continue the newest unfinished run of this config
 sweep: null                 # set by sweeps/*.yaml: tags runs and links them to a parent run
 progress_bar: auto          # auto: a RichProgressBar only on a terminal, else plain lines

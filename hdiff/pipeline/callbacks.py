@@ -1,4 +1,5 @@
-"""Training callbacks: periodic evaluation on a fixed small task set (the paper's curves),
+"""Training callbacks: periodic evaluation on a fixed small task set (monitoring), the
+training-efficiency points on the final evaluation's tasks (saved models, ``curve/*``),
 Ctrl-C between steps, ``last.ckpt`` for resuming, metrics at their own step after it,
 progress lines for logs, and the fair share of the cores while other jobs come and go."""
 
@@ -45,6 +46,63 @@ class EvalCallback(L.Callback):
 
     def on_train_end(self, trainer, module) -> None:
         self._evaluate(trainer, module)
+
+
+def curve_steps(total: int, points: int) -> list[int]:
+    """``points`` checkpoints up to ``total`` steps, each twice the previous one:
+    total / 2^(points-1), ..., total / 2, total (rounded, distinct, >= 1)."""
+    if points < 1:
+        return []
+    return sorted({max(1, round(total / 2 ** k)) for k in range(points)})
+
+
+class CurveCallback(L.Callback):
+    """At each of ``steps`` (:func:`curve_steps`), save the model as
+    ``<dir>/step_<k>.pt`` (a planner file, EMA weights included) and score it on the
+    task's first ``n_tasks`` evaluation tasks, the final evaluation's tasks and sampler
+    seed, so the last point equals the final evaluation; its scalar metrics go to MLflow
+    as ``curve/<metric>`` at step k (the training-efficiency curves, issue 20)."""
+
+    def __init__(self, steps: list[int], n_tasks: int, seed: int, closed_loop: bool,
+                 dirpath, upper_ref: dict | None = None):
+        from pathlib import Path
+
+        self.steps, self.n_tasks, self.seed = set(steps), int(n_tasks), int(seed)
+        self.closed_loop, self.dir, self.upper_ref = bool(closed_loop), Path(dirpath), upper_ref
+        self.done: set[int] = set()
+
+    def on_train_batch_start(self, trainer, module, *_args) -> None:
+        """Step k's point is taken when batch k + 1 starts: the module's EMA update of
+        step k runs after the callbacks' ``on_train_batch_end``."""
+        self._point(trainer, module)
+
+    def on_train_end(self, trainer, module) -> None:
+        self._point(trainer, module)
+
+    def _point(self, trainer, module) -> None:
+        step = trainer.global_step
+        if step not in self.steps or step in self.done or trainer.logger is None:
+            return
+        self.done.add(step)
+        from hdiff.planners import checkpoints
+
+        if trainer.is_global_zero:
+            checkpoints.export(module, self.dir / f"step_{step}.pt", self.upper_ref)
+        was_training = module.training
+        module.eval()
+        metrics = evaluate_point(module, self.n_tasks, self.seed, self.closed_loop)
+        module.train(was_training)
+        trainer.logger.log_metrics(metrics, step=step)
+
+
+def evaluate_point(planner, n_tasks: int, seed: int, closed_loop: bool) -> dict[str, float]:
+    """``curve/<metric>`` of ``planner`` on the task's first ``n_tasks`` evaluation tasks
+    (the final evaluation's, with its sampler seed)."""
+    task = planner.task
+    conditions = task.eval_conditions(n_tasks, int(task.cfg.eval.seed))
+    result = plan_tasks(planner, conditions, seed=seed)
+    return {k.replace("eval/", "curve/", 1): v
+            for k, v in metrics_of(planner, result, closed_loop=closed_loop).items()}
 
 
 class StopBetweenSteps(L.Callback):

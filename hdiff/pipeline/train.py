@@ -28,16 +28,19 @@ from omegaconf import DictConfig, OmegaConf
 
 from hdiff.pipeline import fair_share
 from hdiff.pipeline.callbacks import (
+    CurveCallback,
     EvalCallback,
     FairShare,
     LastCheckpoint,
     LogProgress,
     StepAlignedLogging,
     StopBetweenSteps,
+    curve_steps,
 )
 from hdiff.pipeline.config import lower_config, upper_config, validate
 from hdiff.pipeline.data import load_dataset
 from hdiff.pipeline.evaluate_run import evaluate_and_log, resolve_model, selection_tag
+from hdiff.pipeline.reuse import adopt, source_config
 from hdiff.pipeline.sweep import exclusive, sweep_parent
 from hdiff.pipeline.upper_report import report_upper, rule_upper
 from hdiff.planners import checkpoints
@@ -162,8 +165,16 @@ def _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir) -> dict[st
                                             if k != "stats"}, "experiment": exp})
         log_params(logger.experiment, run_id, params)
     run_dir = runs_dir / run_id
-    if module.trainable:
-        train_module(module, cfg, role, dataset, exp, logger, run_dir, ckpt)
+    source = reusable(module, cfg, role, exp, uri, exp_id, runs_dir)
+    if source is not None:
+        logger.experiment.set_tag(run_id, f"{TAG}weights_of", source.parent.name)
+        steps = adopt(module, source, logger.experiment, run_id, exp, int(cfg.seed))
+        retry_locked(lambda: logger.experiment.set_terminated(run_id))
+        print(f"[hdiff] {module.name} reuses the identical network of run "
+              f"{source.parent.name} (no training; {len(steps)} curve points scored)")
+    elif module.trainable:
+        train_module(module, cfg, role, dataset, exp, logger, run_dir, ckpt,
+                     upper_ref=upper_ref)
     else:   # a learning-free method (gp_mean): its run holds params and model
         retry_locked(lambda: logger.experiment.set_terminated(run_id))
         print(f"[hdiff] {module.name} learns nothing: exporting its model")
@@ -173,6 +184,20 @@ def _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir) -> dict[st
     for path in (model, checkpoints.checksum_path(model)):
         log_file(logger.experiment, run_id, path, "model")
     return {"run_id": run_id, "model": str(model), "reused": False}
+
+
+def reusable(module, cfg, role: str, exp: dict[str, Any], uri: str, exp_id: str,
+             runs_dir: Path) -> Path | None:
+    """The model file of a finished run whose network ``module`` reuses
+    (:mod:`hdiff.pipeline.reuse`), or None (then it trains)."""
+    config = source_config(module) if role == "lower" else None
+    if config is None or not cfg.get("reuse_weights", True):
+        return None
+    run = find_run(uri, exp_id, identity(config, role, exp))
+    if run is None or run.info.status != "FINISHED":
+        return None
+    model = runs_dir / run.info.run_id / "planner.pt"
+    return model if model.is_file() else None
 
 
 def global_rank() -> int:
@@ -201,9 +226,11 @@ def _follow(module, cfg, role, dataset, exp, runs_dir: Path, ckpt: str | None,
     return {"run_id": run_id, "model": None, "reused": False, "module": module.eval()}
 
 
-def train_callbacks(module, cfg, role: str, exp: dict[str, Any], run_dir: Path
-                    ) -> list[L.Callback]:
-    """Checkpoints, Ctrl-C, step-aligned logging, evaluation, fair share and progress."""
+def train_callbacks(module, cfg, role: str, exp: dict[str, Any], run_dir: Path,
+                    upper_ref: dict | None = None) -> list[L.Callback]:
+    """Checkpoints, Ctrl-C, step-aligned logging, evaluation (the 10-task monitor every
+    ``experiment.eval.every`` steps; with ``experiment.eval.curve_points`` the saved
+    training-efficiency points), fair share and progress."""
     callbacks: list[L.Callback] = [
         StopBetweenSteps(),
         LastCheckpoint(run_dir / "checkpoints", exp["checkpoint_every"], resume_command()),
@@ -211,6 +238,12 @@ def train_callbacks(module, cfg, role: str, exp: dict[str, Any], run_dir: Path
     if role == "lower" and int(exp["eval"]["every"]) > 0:
         callbacks.append(EvalCallback(exp["eval"]["every"], exp["eval"]["n_tasks"],
                                       cfg.task.eval.seed))
+    points = int(exp["eval"].get("curve_points", 0))
+    if role == "lower" and points > 0:
+        callbacks.append(CurveCallback(
+            curve_steps(int(exp["steps"]), points), int(exp["eval"]["final_tasks"]),
+            int(cfg.seed), bool(exp["eval"].get("closed_loop", False)), run_dir / "curve",
+            upper_ref))
     if fair_share.fixed_threads(cfg.get("threads")) is None:
         callbacks.append(FairShare())
     bar = _progress(cfg)
@@ -220,9 +253,11 @@ def train_callbacks(module, cfg, role: str, exp: dict[str, Any], run_dir: Path
 
 
 def train_module(module, cfg, role, dataset, exp, logger, run_dir: Path, ckpt: str | None,
-           extra_callbacks: tuple[L.Callback, ...] = ()) -> None:
+                 extra_callbacks: tuple[L.Callback, ...] = (), upper_ref: dict | None = None
+                 ) -> None:
     """Lightning's fit with :func:`train_callbacks` (and ``extra_callbacks``)."""
-    callbacks = [*train_callbacks(module, cfg, role, exp, run_dir), *extra_callbacks]
+    callbacks = [*train_callbacks(module, cfg, role, exp, run_dir, upper_ref),
+                 *extra_callbacks]
     bar = _progress(cfg)
     trainer = L.Trainer(
         max_steps=int(exp["steps"] if role == "lower" else exp["upper"]["steps"]),

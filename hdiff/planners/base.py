@@ -61,6 +61,10 @@ class LowerPlanner(DiffusionModule):
     name: ClassVar[str] = ""
     #: whether the method needs the upper level's key states (KeyCond, hgpmp)
     needs_upper: ClassVar[bool] = False
+    #: the method whose trained network this one reuses (:mod:`hdiff.pipeline.reuse`)
+    weights_of: ClassVar[str | None] = None
+    #: method-config keys that act only at inference (not part of the reused network)
+    inference_keys: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, config: dict[str, Any]):
         """``config``: plain dict with ``task``, ``method``, ``model``, ``optim`` and

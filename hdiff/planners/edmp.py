@@ -19,6 +19,11 @@ from hdiff.planners.registry import register_planner
 
 @register_planner("edmp")
 class EDMP(LowerPlanner):
+    """Diffuser's network, guided at inference: it reuses a finished Diffuser run's."""
+
+    weights_of = "diffuser"
+    inference_keys = ("guidance",)
+
     def make_guide(self, conditions):
         g = self.config["method"]["guidance"]
         scale, steps, max_norm = float(g["scale"]), int(g["steps"]), float(g["max_grad_norm"])

@@ -82,7 +82,6 @@ class Task(ABC):
     def dataset_roughness(self, data_dir: Path) -> float:
         """Average roughness of the training data: the reference line of the AR curves."""
 
-    @abstractmethod
     def with_upper_keys(self, batch: dict[str, torch.Tensor], upper: torch.Tensor
                         ) -> dict[str, torch.Tensor]:
         """The batch with its key states replaced by upper-level samples ``upper`` (world
@@ -90,6 +89,7 @@ class Task(ABC):
         raise ValueError(f"method.perturb=upper is not available on task {self.name}; use "
                          "method.perturb=true (Alg. 2's dC, dY)")
 
+    @abstractmethod
     def perturb_keys(self, batch: dict[str, torch.Tensor], generator: torch.Generator,
                      calibration: dict[str, Any] | None = None) -> dict[str, torch.Tensor]:
         """Apply the (dC, dY) perturbation of Alg. 2 to a collated batch: the configured

@@ -12,7 +12,10 @@ Sweep ``abl``: maze2d_umaze/hgpmp, ``config.method.ky_scale`` in {0.5, 2.0} × s
 plus one evaluation run without a training run (maze2d_umaze/diffuser, success 0.5).
 The maze runs of ``t1`` also carry closed-loop metrics: success rate − 0.1 and
 D4RL score 100 · success rate. Training curves: ``eval/roughness`` and
-``eval/success_rate`` at steps 100, 200, 300.
+``eval/success_rate`` at steps 100, 200, 300 (the 10-task monitor), and the saved
+training-efficiency points ``curve/<success>`` (maze: ``success_rate``, KUKA:
+``executed_success_rate``) and ``curve/roughness`` at steps 250, 500, 1000, 2000
+(:data:`CURVE`, + 0.01 · seed).
 """
 
 from __future__ import annotations
@@ -36,6 +39,10 @@ SUCCESS = {
 VELOCITY_MAE = {"diffuser": [0.20, 0.22, 0.24], "hgpmp": [0.07, 0.08, 0.09]}
 DATASET_AR = {"maze2d_umaze": 0.033, "kuka_stack": 0.012}
 STEPS = [100, 200, 300]
+CURVE_STEPS = [250, 500, 1000, 2000]
+#: per method: success and AR at CURVE_STEPS (seed s adds 0.01 · s)
+CURVE = {"diffuser": ([0.1, 0.2, 0.3, 0.45], [0.4, 0.3, 0.2, 0.1]),
+         "hgpmp": ([0.6, 0.8, 0.85, 0.86], [0.05, 0.04, 0.035, 0.034])}
 
 
 def roughness_curve(method: str, seed: int) -> list[float]:
@@ -135,6 +142,11 @@ def _build(root: Path) -> Store:
             metrics += [Metric("eval/roughness", roughness_curve(method, seed)[k], 0, step),
                         Metric("eval/success_rate", success_curve(method, seed)[k], 0, step),
                         Metric("eval/dataset_roughness", DATASET_AR[task], 0, step)]
+        success = "curve/success_rate" if task.startswith("maze2d") else \
+            "curve/executed_success_rate"
+        for k, step in enumerate(CURVE_STEPS):
+            metrics += [Metric(success, CURVE[method][0][k] + 0.01 * seed, 0, step),
+                        Metric("curve/roughness", CURVE[method][1][k] + 0.01 * seed, 0, step)]
         mlc.log_batch(train, metrics=metrics, params=[Param(k, v) for k, v in p.items()])
         ids[(task, method, seed, tuple(sorted((params or {}).items())))] = train
         if train_status is not None:

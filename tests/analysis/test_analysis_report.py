@@ -71,7 +71,7 @@ def test_report_folder(t1, tmp_path):
     for stem in ("table1", "closed_loop", "executed", "kuka_reach", "table2", "ablations",
                  "missing"):
         assert {f"{stem}.md", f"{stem}.tex"} <= names
-    for stem in ("training_efficiency", "velocity_consistency_maze2d_umaze",
+    for stem in ("monitor_curves", "velocity_consistency_maze2d_umaze",
                  "samples_maze2d_umaze", "denoising_maze2d_umaze", "samples_kuka_stack"):
         assert {f"{stem}.png", f"{stem}.pdf"} <= names
     assert "denoising_kuka_stack.png" not in names  # the KUKA evaluations logged no chain
@@ -80,8 +80,8 @@ def test_report_folder(t1, tmp_path):
     index = (tmp_path / "out" / "report.md").read_text()
     assert "9 of 12 expected jobs finished" in index
     assert "| KUKA stacking | Hierarchical GPMP | 2 | not started | — | — |" in index
-    assert "![training_efficiency](training_efficiency.png)" in index
-    with (tmp_path / "out" / "training_efficiency.csv").open() as fh:
+    assert "![monitor_curves](monitor_curves.png)" in index
+    with (tmp_path / "out" / "monitor_curves.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 2 * 2 * 2 * len(STEPS)  # tasks × methods × metrics × steps
 
@@ -174,3 +174,36 @@ def test_export_takes_the_newest_finished_job_of_a_cell(tmp_path, monkeypatch):
         paths, notes = export.export_plans(runs, tmp_path / "plans", tmp_path / "cache")
         assert paths == [tmp_path / "plans" / "kuka_stack" / "hgpmp" / "seed0.npz"]
         assert str(np.load(paths[0])["who"]) == "new" and notes == []
+
+
+def test_training_efficiency_points_thresholds_and_figure(t1, tmp_path):
+    """The 100-task points of tests/analysis/conftest.py (CURVE): the CSV row per (task,
+    method, metric, step), steps to threshold against the best final success, Diffuser's
+    steps over hgpmp's, the plateau flags, and a figure."""
+    from analysis.efficiency import write_efficiency
+    from tests.analysis.conftest import CURVE_STEPS
+
+    files, notes = write_efficiency(t1, tmp_path)
+    assert not notes
+    with (tmp_path / "training_efficiency.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert list(rows[0]) == ["task", "method", "metric", "step", "mean", "low", "high",
+                             "seeds", "n_tasks"]
+    maze = [r for r in rows if r["task"] == "maze2d_umaze"]
+    assert len(maze) == 2 * 2 * len(CURVE_STEPS)      # methods × metrics × steps
+    last = next(r for r in maze if r["method"] == "hgpmp" and r["metric"] == "success_rate"
+                and r["step"] == "2000")
+    assert float(last["mean"]) == pytest.approx(0.87) and last["seeds"] == "3"
+    assert 0.0 <= float(last["low"]) < 0.87 < float(last["high"]) <= 1.0
+    table = (tmp_path / "steps_to_threshold.md").read_text()
+    # best final 0.87: 0.5× = 0.435 (hgpmp at 250, Diffuser at 2000), 0.8× = 0.696 (hgpmp
+    # at 500, Diffuser never within its 2000 steps)
+    assert "- Maze2D U-Maze, success ≥ 0.5 × best final (0.435): 8.0×" in table
+    assert "- Maze2D U-Maze, success ≥ 0.8 × best final (0.696): > 4× (Diffuser not within" \
+        in table
+    assert "| Maze2D U-Maze | Hierarchical GPMP | success ≥ 0.8 × best final (0.696) | 500 | " \
+        "3/3 | yes |" in table
+    assert "| Maze2D U-Maze | Diffuser | success ≥ 0.8 × best final (0.696) | not reached | " \
+        "0/3 | **no** (still changing) |" in table
+    assert (tmp_path / "training_efficiency.png").stat().st_size > 10_000
+    assert any(p.name == "training_efficiency.pdf" for p in files)

@@ -16,6 +16,7 @@ from mlflow import MlflowClient
 from omegaconf import OmegaConf
 
 from hdiff.cli import CONF_DIR
+from hdiff.pipeline.callbacks import curve_steps
 from hdiff.pipeline.config import lower_config, upper_config, validate
 from hdiff.pipeline.sweep import launch_grid
 
@@ -129,7 +130,7 @@ def test_table1_two_parallel_jobs_land_and_relaunch_skips(workdir):
                 "hydra.sweeper.params.method='edmp,gp_mean'"]),
     ("training_efficiency", ["hydra.sweeper.params.task=kuka_stack",
                              "hydra.sweeper.params.seed=0",
-                             "hydra.sweeper.params.method='diffuser,hgpmp'"]),
+                             "hydra.sweeper.params.method='diffuser,edmp'"]),
     ("ablations", ["seed=0", "ablation=fixed_ky,eps_prediction,waypoints_4"]),  # CLI form
 ])
 def test_tiny_jobs_per_sweep(workdir, name, grid):
@@ -137,6 +138,14 @@ def test_tiny_jobs_per_sweep(workdir, name, grid):
     runs = lower_runs(workdir, name)
     assert len(runs) == (3 if name == "ablations" else 2)
     assert all(r.info.status == "FINISHED" for r in runs)
+    if name == "training_efficiency":   # saved points; EDMP scores Diffuser's network
+        mlc = MlflowClient(f"sqlite:///{workdir / 'mlflow.db'}")
+        by = {r.data.tags["hdiff.method"]: r for r in runs}
+        assert by["edmp"].data.tags["hdiff.weights_of"] == by["diffuser"].info.run_id
+        for run in runs:
+            steps = {m.step for m in mlc.get_metric_history(run.info.run_id,
+                                                            "curve/success_rate")}
+            assert steps == set(curve_steps(int(run.data.params["experiment.steps"]), 6))
     if name == "ablations":
         assert {r.data.tags["hdiff.ablation"] for r in runs} == {"fixed_ky", "eps_prediction",
                                                                  "waypoints_4"}
