@@ -5,6 +5,7 @@ prediction: x0         # unused (no network); kept so the config validates like 
 inpaint: false
 structured_noise: true
 calibrated_ky: true    # K_y = the upper level's measured errors (false: conf/task key_var)
+ky_reference: truth    # K_y against the windows' true keys; nearest: against the nearest demonstrated key set (docs/maze2d.md)
 ky_scale: 1.0
 gp:
   model: constant_velocity

@@ -32,6 +32,9 @@ def validate(cfg: DictConfig) -> None:
     if float(method.get("mse_weight", 0.0)) > 0 and method.get("prediction", "x0") != "x0":
         raise ValueError("method.mse_weight > 0 needs method.prediction=x0 (the MSE term is "
                          "on the predicted x0); set method.mse_weight=0 for eps.")
+    if method.get("ky_reference", "truth") not in ("truth", "nearest"):
+        raise ValueError(f"method.ky_reference must be 'truth' or 'nearest', got "
+                         f"{method.ky_reference!r}.")
     perturb = method.get("perturb", True)
     if not (isinstance(perturb, bool) or perturb == "upper"):
         raise ValueError(f"method.perturb must be true (Alg. 2's dC, dY), false or 'upper' "

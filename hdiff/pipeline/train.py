@@ -42,7 +42,7 @@ from hdiff.pipeline.data import load_dataset
 from hdiff.pipeline.evaluate_run import evaluate_and_log, resolve_model, selection_tag
 from hdiff.pipeline.reuse import adopt, source_config
 from hdiff.pipeline.sweep import exclusive, sweep_parent
-from hdiff.pipeline.upper_report import report_upper, rule_upper
+from hdiff.pipeline.upper_report import complete_calibration, report_upper, rule_upper
 from hdiff.planners import checkpoints
 from hdiff.planners.registry import planner_class
 from hdiff.planners.rule_upper import is_rule
@@ -317,13 +317,23 @@ def ensure_upper(cfg: DictConfig, task, dataset, stats: dict) -> tuple[dict, Upp
         if not isinstance(upper, UpperPlanner):
             raise ValueError(f"upper_run={cfg.upper_run} is a {upper.name} model, not an "
                              "upper level; pass the run id of an upper-level run.")
+        _nearest(upper, path, cfg, str(cfg.upper_run))
         return {"run_id": str(cfg.upper_run), "model": str(path)}, upper
     L.seed_everything(int(cfg.seed), verbose=False)
     upper = UpperPlanner(upper_config(cfg, stats))
     ref = fit(upper, cfg, "upper", dataset)
     if ref.get("module") is not None:   # a DDP rank > 0
         return ref, ref["module"]
-    return ref, checkpoints.load(Path(ref["model"]), expect_task=cfg.task.name)
+    upper = checkpoints.load(Path(ref["model"]), expect_task=cfg.task.name)
+    _nearest(upper, Path(ref["model"]), cfg, ref["run_id"])
+    return ref, upper
+
+
+def _nearest(upper, model: Path, cfg: DictConfig, run_id: str) -> None:
+    """A lower level with ``method.ky_reference=nearest`` needs that calibration."""
+    method = cfg.method
+    if method.get("ky_reference", "truth") == "nearest" and method.get("calibrated_ky", True):
+        complete_calibration(upper, model, cfg, run_id)
 
 
 def run_training(cfg: DictConfig) -> dict[str, Any]:

@@ -9,6 +9,12 @@ means (the variance of an observation Y around the true trajectory), and it incl
 the spread: E‖ŷ − y‖² = ‖E ŷ − y‖² + tr Cov ŷ.  The calibration is stored in the upper
 level's model file (``config["calibration"]``) and as ``calibration.json`` in its run,
 so every lower level trained or evaluated with this upper level uses it.
+
+Where the task can say which training windows pose nearly the same task
+(``Task.neighbour_features``: Maze2D), the calibration also holds ``nearest``: the error
+of each sample against the nearest key set the data demonstrates for that task (the
+window's own or one of its :data:`NEIGHBOURS` nearest training windows'), which leaves
+out the choice among routes the data itself makes (``method.ky_reference = nearest``).
 """
 
 from __future__ import annotations
@@ -25,6 +31,9 @@ from omegaconf import DictConfig
 from hdiff.planners.stats import sample_items
 from hdiff.tracking import log_file, log_metrics
 
+#: training windows searched for demonstrated key sets, and neighbours kept per task
+NEIGHBOUR_POOL, NEIGHBOURS = 60000, 64
+
 
 def assess_upper(upper, data_dir: Path, n_windows: int = 1000, samples_per_window: int = 4,
                  seed: int = 0, sample_steps: int | None = None, eta: float = 1.0
@@ -37,7 +46,27 @@ def assess_upper(upper, data_dir: Path, n_windows: int = 1000, samples_per_windo
     gen = torch.Generator().manual_seed(seed)
     flat = upper.sample(cond, gen, sample_steps=sample_steps, eta=eta)
     samples = flat.reshape(n, samples_per_window, *flat.shape[1:])
-    return upper.task.upper_report(samples, items)
+    metrics, calibration = upper.task.upper_report(samples, items)
+    features = upper.task.neighbour_features
+    if calibration is not None and features(items["upper_cond"]) is not None:
+        demos = demonstrated_keys(upper.task, Path(data_dir), items["upper_cond"], seed)
+        more, calibration["nearest"] = upper.task.nearest_calibration(samples, items, demos)
+        metrics.update(more)
+    return metrics, calibration
+
+
+def demonstrated_keys(task, data_dir: Path, cond: np.ndarray, seed: int = 0) -> np.ndarray:
+    """(B, k, *target) the key sets of the :data:`NEIGHBOURS` training windows whose task
+    vectors are nearest to each of ``cond`` (in ``task.neighbour_features``; a pool of
+    :data:`NEIGHBOUR_POOL` random training windows): the key sets the data demonstrates
+    for (nearly) the same task."""
+    from scipy.spatial import cKDTree
+
+    pool = sample_items(task.dataset(Path(data_dir), "train"), NEIGHBOUR_POOL, seed + 1)
+    k = min(NEIGHBOURS, len(pool["upper_cond"]))
+    _, idx = cKDTree(task.neighbour_features(pool["upper_cond"])).query(
+        task.neighbour_features(cond), k=k)
+    return pool["upper_target"][np.asarray(idx).reshape(len(cond), k)]
 
 
 def report_upper(upper, cfg: DictConfig, mlc, run_id: str) -> None:
@@ -58,6 +87,33 @@ def report_upper(upper, cfg: DictConfig, mlc, run_id: str) -> None:
             log_file(mlc, run_id, path)
     print("[hdiff] upper level on held-out windows: "
           + ", ".join(f"{k}={v:.3g}" for k, v in metrics.items() if "_error_" not in k))
+
+
+def complete_calibration(upper, model: Path, cfg: DictConfig, run_id: str) -> None:
+    """Add the ``nearest`` calibration to a trained upper level measured before it existed:
+    measure it on the same held-out windows, keep it in ``upper``, and rewrite its model
+    file (the same weights) and ``calibration.json`` in its run."""
+    cal = upper.config.get("calibration")
+    if cal is None or "nearest" in cal:
+        return
+    from hdiff.planners import checkpoints
+    from hdiff.tracking import client, resolve_tracking_uri
+
+    rep = cfg.experiment.upper.get("report", {})
+    n_windows, per_window = int(rep.get("n_windows", 1000)), int(rep.get("samples_per_window", 4))
+    print(f"[hdiff] adding the nearest-key calibration to upper run {run_id} ({n_windows} "
+          "held-out windows) ...", flush=True)
+    _, fresh = assess_upper(upper.eval(), Path(cfg.data_dir), n_windows, per_window,
+                            int(cfg.seed))
+    if fresh is None or "nearest" not in fresh:
+        return
+    cal["nearest"] = fresh["nearest"]
+    checkpoints.export(upper, Path(model))
+    mlc = client(resolve_tracking_uri(cfg.tracking_uri))
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "calibration.json"
+        path.write_text(json.dumps(cal, indent=1))
+        log_file(mlc, run_id, path)
 
 
 def rule_upper(rule: str, task, data_dir: Path, cfg: DictConfig):

@@ -177,13 +177,22 @@ class LowerPlanner(DiffusionModule):
 
     def calibration(self) -> dict[str, Any] | None:
         """The attached upper level's measured key errors, when ``method.calibrated_ky``
-        (else None: the task config's fixed K_y and perturbation)."""
+        (else None: the task config's fixed K_y and perturbation): against the windows'
+        true keys (``method.ky_reference = truth``) or against the nearest demonstrated key
+        set (``nearest``, :mod:`hdiff.pipeline.upper_report`)."""
         if not self.needs_upper or not self.config["method"].get("calibrated_ky", True):
             return None
         if self.upper is None:
             raise ValueError(f"{self.name} uses its upper level's calibrated K_y but none is "
                              "attached; train with hdiff-train or pass upper_run=<run id>.")
-        return self.upper.calibration
+        cal = self.upper.calibration
+        if self.config["method"].get("ky_reference", "truth") != "nearest":
+            return cal
+        if cal is None or "nearest" not in cal:
+            raise ValueError("method.ky_reference=nearest, but the upper level's calibration "
+                             "has no 'nearest' entry; hdiff-train adds it to a reused upper "
+                             "level (or set method.ky_reference=truth).")
+        return cal["nearest"]
 
     def key_variances(self, var, cal: dict[str, Any] | None) -> torch.Tensor:
         """K_y's diagonal per key: the calibrated one ``cal["key_var"]`` (broadcast), or

@@ -105,6 +105,20 @@ class Task(ABC):
         err = samples - np.asarray(items["upper_target"])[:, None]
         return {"target_rmse": float(np.sqrt(np.mean(err ** 2)))}, None
 
+    def neighbour_features(self, upper_cond: np.ndarray) -> np.ndarray | None:
+        """Features (B, f) of task vectors in which nearly equal tasks are near (for the
+        ``nearest`` calibration, :mod:`hdiff.pipeline.upper_report`), or None: the task
+        has no such calibration.  Default: None."""
+        return None
+
+    def nearest_calibration(self, samples: np.ndarray, items: dict[str, np.ndarray],
+                            demos: np.ndarray) -> tuple[dict[str, float], dict[str, Any]]:
+        """Metrics and calibration of upper-level samples (B, S, *target) against the
+        nearest of the windows' own and the demonstrated key sets ``demos`` (B, k,
+        *target).  Only called when :meth:`neighbour_features` is not None."""
+        raise NotImplementedError(f"task {self.name} has neighbour features but no nearest "
+                                  "calibration")
+
     def rule_keys(self, rule: str, upper_cond: np.ndarray) -> np.ndarray:
         """Upper-level targets (B, *target shape) from the rule ``rule`` instead of a
         network, for task vectors ``upper_cond`` (``upper_run=<rule>``).  Default: none."""

@@ -448,3 +448,38 @@ def test_bench_upper_level_reports_held_out_figures_as_it_trains(workdir, traine
     assert [r["step"] for r in rows] == ["3", "6"]
     for r in rows:
         assert 0 <= float(r["waypoint_collision_rate"]) <= 1 and float(r["line_error"]) > 0
+
+
+def test_nearest_calibration_leaves_out_the_choice_of_route(workdir, trained, tmp_path):
+    """The upper level's calibration also holds ``nearest``: the error against the nearest
+    demonstrated waypoint set (the window's own among them, so never above the error
+    against the window's own keys in positions); ablation=ky_nearest uses it; an upper
+    level measured before it existed gets it added when a lower level asks for it."""
+    import shutil
+
+    from hdiff.pipeline.upper_report import complete_calibration
+    from hdiff.planners import checkpoints
+
+    model = checkpoints.read(Path(trained["hgpmp"]["model"]))["upper"]["model"]
+    cal = checkpoints.load(Path(model)).calibration
+    truth, near = np.asarray(cal["key_var"]), np.asarray(cal["nearest"]["key_var"])
+    assert near.shape == truth.shape == (10, 4)
+    assert near[1:-1, :2].sum() <= truth[1:-1, :2].sum() + 1e-9
+    np.testing.assert_array_equal(near[[0, -1]], truth[[0, -1]])     # start, goal: config
+    out = run_training(make_cfg(workdir, "method=gp_mean", "ablation=ky_nearest"))
+    from hdiff.pipeline.evaluate_run import load_with_upper
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=[f"run={out['model']}", f"runs_dir={workdir / 'runs'}"])
+    planner = load_with_upper(out["model"], cfg)
+    assert planner.calibration() == cal["nearest"]
+    old = tmp_path / "planner.pt"                                   # an older upper level
+    shutil.copy(model, old)
+    upper = checkpoints.load(old)
+    del upper.config["calibration"]["nearest"]
+    checkpoints.export(upper, old)
+    upper = checkpoints.load(old)
+    run_id = checkpoints.read(Path(trained["hgpmp"]["model"]))["upper"]["run_id"]
+    complete_calibration(upper, old, make_cfg(workdir, "method=gp_mean"), run_id)
+    again = checkpoints.load(old).calibration["nearest"]
+    np.testing.assert_allclose(again["key_var"], cal["nearest"]["key_var"])

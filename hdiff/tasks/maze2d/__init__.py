@@ -301,6 +301,37 @@ class Maze2DTask(Task):
                        "perturb_std": np.sqrt(mse).tolist()}
         return metrics, calibration
 
+    def neighbour_features(self, upper_cond: np.ndarray) -> np.ndarray:
+        """[start position, 0.1 · start velocity, goal] (world units): near tasks start
+        near each other, at similar speed, and end near each other."""
+        c = np.asarray(upper_cond, np.float64)
+        return np.concatenate([c[:, :2], 0.1 * c[:, 2:4], c[:, 4:6]], axis=1)
+
+    def nearest_calibration(self, samples: np.ndarray, items: dict[str, np.ndarray],
+                            demos: np.ndarray) -> tuple[dict[str, float], dict[str, Any]]:
+        """Each sampled waypoint set against the demonstrated set (the window's own or a
+        neighbour's) whose positions are nearest to it: ``nearest_pos_error`` (mean |ŷ − y*|
+        of positions) and ``nearest_truth_share`` (how often y* is the window's own); the
+        calibration: the mean squared error per waypoint and dimension, as in
+        :meth:`upper_report`."""
+        samples = np.asarray(samples, np.float64)
+        cand = np.concatenate([np.asarray(items["upper_target"], np.float64)[:, None],
+                               np.asarray(demos, np.float64)], axis=1)      # (B, 1 + k, n, 4)
+        dist = ((samples[:, :, None, :, :2] - cand[:, None, :, :, :2]) ** 2).sum((-1, -2))
+        best = dist.argmin(axis=-1)                                        # (B, S)
+        nearest = np.take_along_axis(cand[:, None], best[:, :, None, None, None], 2)[:, :, 0]
+        err = samples - nearest
+        key_var = self.spec.key_var().astype(np.float64)
+        mse = (err ** 2).mean(axis=(0, 1))
+        key_var[1:-1] = mse
+        metrics = {"nearest_pos_error": float(np.linalg.norm(err[..., :2], axis=-1).mean()),
+                   "nearest_truth_share": float((best == 0).mean())}
+        return metrics, {"source": "mean squared error of upper-level samples against the "
+                                   "nearest demonstrated waypoint set of the task (the window's "
+                                   f"own or one of its {demos.shape[1]} nearest training "
+                                   "windows')",
+                         "key_var": key_var.tolist(), "perturb_std": np.sqrt(mse).tolist()}
+
     # ---- evaluation ------------------------------------------------------------------
     def eval_conditions(self, n: int | None = None, seed: int | None = None
                         ) -> dict[str, np.ndarray]:
