@@ -42,7 +42,8 @@ FINAL = "final"
 SELECTION = "selection"
 #: what the tables say they read
 READS = (f"the final evaluation of each training run ({EVAL_KIND}={FINAL}; re-evaluations "
-         "and other upper levels are not read; +select<N> rows: its selection evaluation)")
+         "and other upper levels are not read; a +select<N> row reads the selection "
+         "evaluation)")
 
 
 def is_final(run: Run) -> bool:

@@ -68,8 +68,8 @@ def test_the_report_reads_the_final_evaluation_in_every_table(reevaluated, tmp_p
         (row,) = csv.DictReader(fh)
     assert row["eval_run_id"] == reevaluated["final"]
     assert (row["eval_kind"], row["eval_settings"]) == ("final", "full chain")
-    reads = "(hdiff.eval_kind=final; re-evaluations and other upper levels are not read); " \
-            "sampler: full chain (1 of 1)."
+    reads = "(hdiff.eval_kind=final; re-evaluations and other upper levels are not read; a " \
+            "+select<N> row reads the selection evaluation); sampler: full chain (1 of 1)."
     for name in ("table1", "diagnostics", "table2", "ablations"):
         assert reads in (out / f"{name}.md").read_text(), name
     (line,) = [r for r in (out / "table1.md").read_text().splitlines()

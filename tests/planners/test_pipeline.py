@@ -60,6 +60,9 @@ def test_method_trains_plans_and_is_tracked(workdir, trained, method):
     curve = mlc.get_metric_history(out["train_run_id"], "eval/success_rate")
     if method == "gp_mean":       # learning-free: nothing trained, nothing logged per step
         assert not steps and not curve
+    elif method == "edmp":        # Diffuser's identical network, reused (pipeline/reuse.py)
+        assert train_run.data.tags["hdiff.weights_of"] == trained["diffuser"]["train_run_id"]
+        assert not steps
     else:
         assert steps and max(steps) <= 6 and len(steps) == len(set(steps))
         assert {m.step for m in curve} >= {3, 6}
