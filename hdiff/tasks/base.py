@@ -116,8 +116,8 @@ class Task(ABC):
         """Metrics and calibration of upper-level samples (B, S, *target) against the
         nearest of the windows' own and the demonstrated key sets ``demos`` (B, k,
         *target).  Only called when :meth:`neighbour_features` is not None."""
-        raise NotImplementedError(f"task {self.name} has neighbour features but no nearest "
-                                  "calibration")
+        raise TypeError(f"task {self.name} defines neighbour_features, so it must also "
+                        "define nearest_calibration (or return None from neighbour_features)")
 
     def rule_keys(self, rule: str, upper_cond: np.ndarray) -> np.ndarray:
         """Upper-level targets (B, *target shape) from the rule ``rule`` instead of a
