@@ -302,12 +302,24 @@ def test_checkpoint_of_another_task_is_refused(trained):
         checkpoints.load(Path(trained["diffuser"]["model"]), expect_task="kuka_stack")
 
 
-def test_bench_sampling_runs_every_method_at_few_calls(workdir, trained, tmp_path):
-    import csv
+def run_bench(name: str, *args: str) -> None:
+    """``benchmarks/<name>.py`` in this process, with ``args`` as its command line."""
     import runpy
     import sys
 
     from hdiff.cli.bench import BENCH_DIR
+
+    old = sys.argv
+    sys.argv = [str(BENCH_DIR / f"{name}.py"), *args]
+    try:
+        runpy.run_path(sys.argv[0], run_name="__main__")
+    finally:
+        sys.argv = old
+
+
+def test_bench_sampling_runs_every_method_at_few_calls(workdir, trained, tmp_path):
+    import csv
+
 
     argv = ["sampling", "--experiment", "hdiff", "--task", "maze2d_umaze", "--seed", "0",
             "--data-dir", str(workdir / "data"), "--upper-windows", "8",
@@ -315,12 +327,7 @@ def test_bench_sampling_runs_every_method_at_few_calls(workdir, trained, tmp_pat
             "--runs-dir", str(workdir / "runs"), "--calls", "full", "2", "1",
             "--n-tasks", "2", "--latency-repeats", "1", "--truncate", "2",
             "--upper-calls", "full", "2", "--select-n", "1", "3", "--out", str(tmp_path)]
-    old = sys.argv
-    sys.argv = [str(BENCH_DIR / "sampling.py"), *argv[1:]]
-    try:
-        runpy.run_path(sys.argv[0], run_name="__main__")
-    finally:
-        sys.argv = old
+    run_bench("sampling", *argv[1:])
     with (tmp_path / "sampling.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     got = {(r["method"], r["calls"]) for r in rows}
@@ -432,20 +439,10 @@ def test_data_row_plans_each_tasks_own_held_out_window(workdir, trained):
 
 def test_bench_upper_level_reports_held_out_figures_as_it_trains(workdir, trained, tmp_path):
     import csv
-    import runpy
-    import sys
-
-    from hdiff.cli.bench import BENCH_DIR
-
-    old = sys.argv
-    sys.argv = [str(BENCH_DIR / "upper_level.py"), "--task", "maze2d_umaze", "--experiment",
-                "smoke", "--steps", "6", "--evals", "3", "6", "--n-windows", "5",
-                "--data-dir", str(workdir / "data"), "--out", str(tmp_path), "--",
-                "experiment.upper.prediction=x0", "experiment.upper.cond_freqs=2"]
-    try:
-        runpy.run_path(sys.argv[0], run_name="__main__")
-    finally:
-        sys.argv = old
+    run_bench("upper_level", "--task", "maze2d_umaze", "--experiment", "smoke", "--steps", "6",
+              "--evals", "3", "6", "--n-windows", "5", "--data-dir", str(workdir / "data"),
+              "--out", str(tmp_path), "--", "experiment.upper.prediction=x0",
+              "experiment.upper.cond_freqs=2")
     with (tmp_path / "upper_level.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert [r["step"] for r in rows] == ["3", "6"]
