@@ -21,6 +21,7 @@ TASK_LABELS: dict[str, str] = {
     "maze2d_medium": "Maze2D Medium",
     "maze2d_large": "Maze2D Large",
     "kuka_stack": "KUKA stacking",
+    "kuka_tower": "KUKA towers",
 }
 
 #: Table I, successes out of 100, per task family
@@ -37,8 +38,10 @@ PAPER_VELOCITY_MAE: dict[str, float] = {
 
 
 def task_family(task: str) -> str:
-    """``"maze2d"`` or ``"kuka"`` for a task name (``maze2d_*`` / ``kuka_*``), else the name."""
-    for family in ("maze2d", "kuka"):
+    """``"maze2d"``, ``"kuka_tower"`` or ``"kuka"`` for a task name (``maze2d_*``,
+    ``kuka_tower*``, other ``kuka_*``), else the name.  The tower task is a family of its
+    own: its plans are staged (``analysis/table_towers.py``), not single moves."""
+    for family in ("maze2d", "kuka_tower", "kuka"):
         if task.startswith(family):
             return family
     return task

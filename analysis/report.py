@@ -46,6 +46,7 @@ from analysis.table_diagnostics import diagnostics_table
 from analysis.table_executed import executed_table, has_executed
 from analysis.table_kuka_reach import reach_table
 from analysis.table_success import success_table
+from analysis.table_towers import has_towers, towers_table
 from analysis.table_velocity import per_plan_velocity_mae, velocity_table
 from analysis.tables import Table
 from hdiff.tracking import client, log_file
@@ -197,6 +198,8 @@ def build_report(runs: RunSet, out_dir: str | Path, what: Sequence[str] = PARTS,
             if has_executed(runs):
                 _table(report, executed_table(runs), reads)
                 _table(report, reach_table(runs, _kuka_plans(runs, cache, report)), reads)
+            if has_towers(runs):
+                _table(report, towers_table(runs), reads)
         if "table2" in parts:
             if any(task_family(t) == "maze2d" for t in runs.tasks):
                 _table(report, velocity_table(runs, _velocity_per_plan(runs, cache, report)),
@@ -234,7 +237,8 @@ def write_index(runs: RunSet, report: Report) -> Path:
              f"{counts['missing']} missing).", ""]
     if runs.parent_run_id:
         lines += [f"Sweep parent run: `{runs.parent_run_id}`.", ""]
-    for name in ("table1", "diagnostics", "closed_loop", "executed", "table2", "ablations"):
+    for name in ("table1", "diagnostics", "closed_loop", "executed", "towers", "table2",
+                 "ablations"):
         if name in report.tables:
             lines += [report.tables[name].to_markdown(), ""]
     if report.figures:

@@ -19,7 +19,8 @@ SLOW_MODULES = {
     "tests/cli/test_contract.py", "tests/cli/test_ddp.py", "tests/cli/test_determinism.py",
     "tests/cli/test_integrity.py", "tests/cli/test_interrupt.py",
     "tests/cli/test_reevaluation.py", "tests/cli/test_user_errors.py",
-    "tests/planners/test_pipeline_kuka.py", "tests/sweeps/test_sweeps.py",
+    "tests/planners/test_pipeline_kuka.py", "tests/planners/test_pipeline_kuka_tower.py",
+    "tests/sweeps/test_sweeps.py",
 }
 ROOT = Path(__file__).resolve().parents[1]
 

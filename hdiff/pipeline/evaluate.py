@@ -19,10 +19,40 @@ from hdiff.tracking import log_denoising_chain, open_recording
 
 
 def plan_tasks(planner, conditions: dict[str, np.ndarray], seed: int = 0,
-               return_chain: bool = False, sample_steps: int | None = None,
-               eta: float = 0.0, start_step: int | None = None,
-               upper_steps: int | None = None, upper_eta: float = 1.0,
-               select_n: int | None = None) -> dict[str, Any]:
+               return_chain: bool = False, **sampler) -> dict[str, Any]:
+    """Plan the task set ``conditions`` (:func:`plan_once`'s settings); a task with
+    ``n_stages > 1`` (KUKA towers) is planned stage by stage, each stage from the state the
+    simulator left after executing the previous one (:func:`plan_staged`)."""
+    if planner.task.n_stages > 1:
+        return plan_staged(planner, conditions, seed, return_chain, **sampler)
+    return plan_once(planner, conditions, seed, return_chain, **sampler)
+
+
+def plan_staged(planner, episodes: dict[str, np.ndarray], seed: int = 0,
+                return_chain: bool = False, **sampler) -> dict[str, Any]:
+    """For s = 0..S−1: stage s's conditions from the current state
+    (``task.stage_conditions``), one :func:`plan_once` (seed ``seed + s``), every plan
+    executed from that state (``task.execute_stage``, which reads the new state back);
+    then ``task.merge_stages``.  The chain returned is stage 1's."""
+    task = planner.task
+    state, stages, chain, seconds = task.start_state(episodes), [], None, 0.0
+    for s in range(task.n_stages):
+        cond = task.stage_conditions(episodes, state, s)
+        result = plan_once(planner, cond, seed + s, return_chain and s == 0, **sampler)
+        state = task.execute_stage(result["plans"], state)
+        stages.append(result["plans"])
+        chain = result["chain"] if s == 0 else chain
+        seconds += result["seconds_per_plan"]
+    return {"plans": task.merge_stages(episodes, stages), "chain": chain,
+            "seconds_per_plan": seconds, "upper_samples": result["upper_samples"],
+            "lower_samples": result["lower_samples"]}
+
+
+def plan_once(planner, conditions: dict[str, np.ndarray], seed: int = 0,
+              return_chain: bool = False, sample_steps: int | None = None,
+              eta: float = 0.0, start_step: int | None = None,
+              upper_steps: int | None = None, upper_eta: float = 1.0,
+              select_n: int | None = None) -> dict[str, Any]:
     """Run the upper level (if any) and the lower level on ``conditions``; the lower level
     with ``sample_steps`` denoiser calls (structured DDIM, noise scale ``eta``) or, when
     None, its full ancestral chain; ``start_step`` truncates the DDIM chain;

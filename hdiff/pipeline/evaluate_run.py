@@ -226,9 +226,14 @@ def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks
     settings = sampler_settings(cfg)
     if settings["select_n"] is not None and train_run_id is not None and kind != UPPER_PAIR:
         kind = SELECTION
-    loop = " and closed loop" if cfg.experiment.eval.get("closed_loop", False) else ""
+    if planner.task.n_stages > 1:
+        how = (f"{n_tasks} episodes per task, {planner.task.n_stages} stages each planned from "
+               "the executed state")
+    else:
+        loop = " and closed loop" if cfg.experiment.eval.get("closed_loop", False) else ""
+        how = f"{n_tasks} tasks open loop{loop}"
     print(f"[hdiff] {kind} evaluation of {planner.task.cfg.name}/{planner.name}: planning and "
-          f"scoring {n_tasks} tasks open loop{loop} ...", flush=True)
+          f"scoring {how} ...", flush=True)
     result, metrics = _plan_and_score(planner, cfg, n_tasks, settings)
     uri = resolve_tracking_uri(cfg.tracking_uri)
     mlc = client(uri)

@@ -15,7 +15,8 @@ from omegaconf import DictConfig
 from hdiff.tasks.base import Task
 
 _REGISTRY: dict[str, type[Task]] = {}
-_TASK_MODULES = {"maze2d": "hdiff.tasks.maze2d", "kuka": "hdiff.tasks.kuka"}
+_TASK_MODULES = {"maze2d": "hdiff.tasks.maze2d", "kuka": "hdiff.tasks.kuka",
+                 "kuka_tower": "hdiff.tasks.kuka_tower"}
 
 
 def register_task(kind: str) -> Callable[[type[Task]], type[Task]]:

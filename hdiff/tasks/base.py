@@ -61,6 +61,11 @@ class Task(ABC):
     #: whether single-level planners' denoisers see the task vector ``upper_cond`` (the
     #: scene and targets that inpainting cannot impose; KUKA)
     single_level_cond: bool = False
+    #: stages per episode: with more than one, :func:`hdiff.pipeline.evaluate.plan_tasks`
+    #: plans stage by stage from the executed state (``eval_conditions`` then gives
+    #: episodes and the task defines ``start_state``, ``stage_conditions``,
+    #: ``execute_stage`` and ``merge_stages``; KUKA towers)
+    n_stages: int = 1
 
     def __init__(self, cfg: DictConfig):
         self.cfg = cfg

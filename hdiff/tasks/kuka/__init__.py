@@ -37,6 +37,7 @@ from hdiff.tasks.kuka.demos import (
     script_motion,
 )
 from hdiff.tasks.kuka.keys import (
+    bin_steps,
     contact_times,
     perturb_timing_and_values,
     select_targets,
@@ -328,24 +329,36 @@ class KukaTask(Task):
         if q0 is None:
             return None
         scene.set_joints(q0)
+        grasp, release = select_targets(blocks, scene.ee_pose()[0])
+        row, script = self.task_row(scene, rng, blocks, q0, grasp, release)
+        return None if script is None else row
+
+    def task_row(self, scene: Scene, rng: np.random.Generator, blocks: np.ndarray,
+                 q0: np.ndarray, grasp: int, release: int) -> tuple[dict, Any]:
+        """The conditions of moving ``grasp`` onto ``release`` from (q0, blocks), and the
+        fastest demo script for it (``script_times``), or None as the script where IK or
+        timing rule it out (then ``script_times`` are the default bins' steps)."""
+        cfg = self.demo_cfg
+        scene.set_joints(q0)
         ee0 = scene.ee_pose()[0]
-        grasp, release = select_targets(blocks, ee0)
         q_g, q_r, err = key_configs(scene, blocks, grasp, release, cfg.grasp_gap)
-        if err > cfg.ik_tol:
-            return None
-        fastest = replace(cfg, slack=(0, 0), short_segment=(cfg.short_segment[0],) * 2)
-        script = script_motion(scene, rng, fastest, blocks, q0, grasp, release)[0]
+        script = None
+        if err <= cfg.ik_tol:
+            fastest = replace(cfg, slack=(0, 0), short_segment=(cfg.short_segment[0],) * 2)
+            script = script_motion(scene, rng, fastest, blocks, q0, grasp, release)[0]
         if script is None:
-            return None
-        tg, tr, _ = contact_times(script.flags[None])
+            times = bin_steps(self.horizon, self.n_bins)[list(self.cfg.key_states.default_bins)]
+        else:
+            tg, tr, _ = contact_times(script.flags[None])
+            times = np.array([tg[0], tr[0]])
         g_pt, p_pt = grasp_place_points(blocks, grasp, release, cfg.grasp_gap)
-        return {"upper_cond": upper_cond_vector(q0, blocks, grasp, release, q_g, q_r),
-                "q0": q0.astype(np.float32), "blocks": blocks.astype(np.float32),
-                "grasp_block": np.int64(grasp), "release_block": np.int64(release),
-                "grasp_q": q_g.astype(np.float32), "release_q": q_r.astype(np.float32),
-                "grasp_point": g_pt.astype(np.float32), "place_point": p_pt.astype(np.float32),
-                "ee0": ee0.astype(np.float32),
-                "script_times": np.array([tg[0], tr[0]], np.int64)}
+        row = {"upper_cond": upper_cond_vector(q0, blocks, grasp, release, q_g, q_r),
+               "q0": np.asarray(q0, np.float32), "blocks": np.asarray(blocks, np.float32),
+               "grasp_block": np.int64(grasp), "release_block": np.int64(release),
+               "grasp_q": q_g.astype(np.float32), "release_q": q_r.astype(np.float32),
+               "grasp_point": g_pt.astype(np.float32), "place_point": p_pt.astype(np.float32),
+               "ee0": ee0.astype(np.float32), "script_times": times.astype(np.int64)}
+        return row, script
 
     def keys_from_upper(self, upper: np.ndarray, conditions: dict[str, np.ndarray]
                         ) -> dict[str, np.ndarray]:

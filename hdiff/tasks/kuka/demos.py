@@ -18,7 +18,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from hdiff.tasks.kuka.keys import bin_steps, select_targets
-from hdiff.tasks.kuka.scene import BLOCK_SIZE, Scene, grasp_point, is_on_top, rest_pose
+from hdiff.tasks.kuka.scene import (
+    BLOCK_SIZE,
+    ReplayResult,
+    Scene,
+    grasp_point,
+    is_on_top,
+    rest_pose,
+)
 
 
 @dataclass(frozen=True)
@@ -200,20 +207,36 @@ def make_demo(scene: Scene, rng: np.random.Generator, cfg: DemoConfig) -> tuple[
         free = np.flatnonzero(free_blocks(blocks))
         grasp = int(rng.choice(free))
         release = int(rng.choice([b for b in free if b != grasp]))
+    return demo_from(scene, rng, cfg, blocks, q0, grasp, release)[:2]
+
+
+def single_demo(scene: Scene, rng: np.random.Generator, cfg: DemoConfig
+                ) -> tuple[list[dict] | None, str]:
+    """:func:`make_demo` as a datagen attempt (a list of one demo)."""
+    demo, reason = make_demo(scene, rng, cfg)
+    return (None if demo is None else [demo]), reason
+
+
+def demo_from(scene: Scene, rng: np.random.Generator, cfg: DemoConfig, blocks: np.ndarray,
+              q0: np.ndarray, grasp: int, release: int
+              ) -> tuple[dict | None, str, ReplayResult | None]:
+    """Script moving ``grasp`` onto ``release`` from (q0, blocks), replay it, validate it:
+    the block must end on its target and no other block may move more than
+    ``moved_tol``.  Returns (demo dict, "ok", the replay) or (None, reason, replay|None)."""
     script, reason = script_motion(scene, rng, cfg, blocks, q0, grasp, release)
     if script is None:
-        return None, reason
+        return None, reason, None
     res = scene.execute(script.joints, script.flags, grasp, blocks, cfg.attach_tol,
                         cfg.grasp_gap)
     final = res.final_poses
     others = [i for i in range(cfg.n_blocks) if i != grasp]
     moved = np.linalg.norm(final[others, :3] - blocks[others, :3], axis=-1).max()
     if not is_on_top(final[grasp], final[release]):
-        return None, "not_stacked"
+        return None, "not_stacked", res
     if moved > cfg.moved_tol:
-        return None, "knocked"
+        return None, "knocked", res
     block_flags = np.zeros((cfg.horizon, cfg.n_blocks))
     block_flags[:, grasp] = script.flags
     return {"joints": script.joints, "block_poses": res.block_poses, "flags": block_flags,
             "grasp_block": grasp, "release_block": release, "grasp_t": script.grasp_t,
-            "release_t": script.release_t, "final_poses": final}, "ok"
+            "release_t": script.release_t, "final_poses": final}, "ok", res

@@ -49,13 +49,15 @@ def grasp_point(block: np.ndarray, gap: float, size: float = BLOCK_SIZE) -> np.n
 
 @dataclass
 class ReplayResult:
-    """Block poses per step (H, nb, 7), after settling (nb, 7), the executed joints, and
-    whether the block was attached when its flag rose (``grasped``)."""
+    """Block poses per step (H, nb, 7), after settling (nb, 7), the executed joints per
+    step (H, 7) and after settling (``final_joints``, 7), and whether the block was
+    attached when its flag rose (``grasped``).  Everything is read back from pybullet."""
 
     block_poses: np.ndarray
     final_poses: np.ndarray
     joints: np.ndarray
     grasped: bool
+    final_joints: np.ndarray
 
 
 class Scene:
@@ -183,15 +185,17 @@ class Scene:
 
     # ---- replay ----------------------------------------------------------------------
     def execute(self, joints: np.ndarray, flags: np.ndarray, grasp_block: int,
-                blocks: np.ndarray, grasp_tol: float, grasp_gap: float) -> ReplayResult:
+                blocks: np.ndarray, grasp_tol: float, grasp_gap: float,
+                start: np.ndarray | None = None) -> ReplayResult:
         """Run a plan: joints (H, 7) under position control, ``flags`` (H,) of
         ``grasp_block``.  Step t drives to joints[t] for ``substeps`` physics steps, then
         applies flags[t]: when the flag rises with the tool within ``grasp_tol`` of the
         block's :func:`grasp_point` (``grasp_gap`` above its top face), the block is
         attached until the flag falls; a rise farther away grasps nothing.  After the last
-        step the world settles."""
+        step the world settles.  The arm starts at ``start`` (the state a previous
+        execution left), or at the plan's first joints when None."""
         cid = self.client
-        self.reset(joints[0], blocks)
+        self.reset(joints[0] if start is None else start, blocks)
         horizon = len(joints)
         poses = np.empty((horizon, len(self.blocks), 7))
         executed = np.empty((horizon, 7))
@@ -218,4 +222,4 @@ class Scene:
         self.detach()
         for _ in range(self.settle_steps):
             p.stepSimulation(physicsClientId=cid)
-        return ReplayResult(poses, self.block_poses(), executed, grasped)
+        return ReplayResult(poses, self.block_poses(), executed, grasped, self.joints())

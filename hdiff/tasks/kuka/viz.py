@@ -88,18 +88,26 @@ def log_rerun(plans: dict[str, np.ndarray], recording: Any) -> None:
     """Log every plan under ``world/plan_<i>`` (placed ``PLAN_SPACING`` apart along x) on
     the ``step`` timeline: link meshes with per-step transforms, the arm polyline, blocks
     as boxes (riding on the tool while held), the tool path, and ``flags/plan_<i>``."""
+    joints = np.asarray(plans["joints"], np.float64)
+    motion = block_motion(joints, plans["flags"], plans["blocks"], plans["grasp_block"])
+    log_arm_and_blocks(recording, joints, motion, np.asarray(plans["flags"]))
+
+
+def log_arm_and_blocks(recording: Any, joints: np.ndarray, block_poses: np.ndarray,
+                       flags: np.ndarray, prefix: str = "plan") -> None:
+    """Log B motions — joints (B, T, 7), block poses (B, T, nb, 7), flags (B, T) — under
+    ``world/<prefix>_<i>`` and ``flags/<prefix>_<i>`` on the ``step`` timeline."""
     import rerun as rr
 
-    joints = np.asarray(plans["joints"], np.float64)
+    joints = np.asarray(joints, np.float64)
     b, horizon = joints.shape[:2]
-    motion = block_motion(joints, plans["flags"], plans["blocks"], plans["grasp_block"])
     with torch.no_grad():
         poses = link_poses(torch.as_tensor(joints)).numpy()
     origins = link_origins_np(joints)
     half = [BLOCK_SIZE / 2] * 3
     recording.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     for i in range(b):
-        root = f"world/plan_{i}"
+        root = f"world/{prefix}_{i}"
         recording.log(root, rr.Transform3D(translation=[PLAN_SPACING * i, 0.0, 0.0]),
                       static=True)
         for k in range(poses.shape[2]):
@@ -118,8 +126,8 @@ def log_rerun(plans: dict[str, np.ndarray], recording: Any) -> None:
             recording.log(f"{root}/arm/skeleton", rr.LineStrips3D([origins[i, t]],
                                                                   colors=[(60, 60, 60)]))
             recording.log(f"{root}/blocks", rr.Boxes3D(
-                centers=motion[i, t, :, :3], half_sizes=[half] * motion.shape[2],
-                quaternions=[rr.Quaternion(xyzw=q) for q in motion[i, t, :, 3:]],
-                colors=[_RGB[k % len(_RGB)] for k in range(motion.shape[2])],
+                centers=block_poses[i, t, :, :3], half_sizes=[half] * block_poses.shape[2],
+                quaternions=[rr.Quaternion(xyzw=q) for q in block_poses[i, t, :, 3:]],
+                colors=[_RGB[k % len(_RGB)] for k in range(block_poses.shape[2])],
                 fill_mode=rr.components.FillMode.Solid))
-            recording.log(f"flags/plan_{i}", rr.Scalars(float(plans["flags"][i, t])))
+            recording.log(f"flags/{prefix}_{i}", rr.Scalars(float(flags[i, t])))

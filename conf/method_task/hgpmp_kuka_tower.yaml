@@ -1,0 +1,5 @@
+# @package method
+# hgpmp's settings on KUKA (merged over conf/method/hgpmp.yaml when task=kuka_tower).
+# The grasp and release keys must be met to ~2 cm at the tool: the residual is projected
+# to vanish at the key states (hdiff/planners/hgpmp.py, docs/kuka.md).
+residual: projected
