@@ -29,6 +29,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import NullFormatter  # noqa: E402
 
 from analysis.curves import COLORS  # noqa: E402
 from analysis.figures import save_figure  # noqa: E402
@@ -237,6 +238,10 @@ def plot(points: Sequence[Points], data_ar: dict[str, float], stem: Path) -> lis
                 ax.set_ylim(-0.03, 1.03)
                 ax.set_title(task_label(task))
             ax.set_xscale("log")
+            if learned:   # label the checkpoints themselves, not log-scale minor ticks
+                ticks = sorted(set(learned))
+                ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+                ax.xaxis.set_minor_formatter(NullFormatter())
             ax.set_xlabel("training step (lower level)")
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7)
