@@ -36,6 +36,8 @@ COLUMNS = {
     "plan_prior_rms": "eval/plan_prior_rms",
     "start_error": "eval/start_error",
     "final_distance": "eval/final_distance",
+    "partial_credit": "eval/partial_credit",
+    "full_tower_rate": "eval/full_tower_rate",
 }
 
 

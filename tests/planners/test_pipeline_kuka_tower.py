@@ -43,7 +43,8 @@ def test_every_method_builds_towers_stage_by_stage(workdir, trained, method):
     plans = np.load(run_dir / "plans.npz")
     e = 3 * len(KINDS)                    # smoke: 3 episodes per tower task
     assert plans["joints"].shape == (e, 3, 128, 7)
-    assert plans["executed_block_poses"].shape == (e, 3, 128, 4, 7)
+    assert plans["recorded_block_poses"].shape == (6, 3, 128, 4, 7)   # the pictures'
+    assert plans["final_poses"].shape == (e, 3, 4, 7)
     # stage s + 1 starts where pybullet left stage s: its conditions are the read-back state
     np.testing.assert_allclose(plans["q0"][:, 1:], plans["final_joints"][:, :-1], atol=1e-6)
     np.testing.assert_allclose(plans["blocks"][:, 1:], plans["final_poses"][:, :-1], atol=1e-6)

@@ -45,9 +45,13 @@ from hdiff.tasks.kuka_tower.scoring import score_episodes, summarise
 STAGE_KEYS = ("joints", "flags", "raw_flags", "key_fallback", "grasp_block", "release_block",
               "blocks", "grasp_point", "place_point", "q0", "grasp_t", "release_t",
               "grasp_ok", "place_ok", "success", "grasp_dist", "place_dist", "key_times",
-              "upper", "prior_mean", "grasp_delay", "release_delay", "ee",
-              "executed_joints", "executed_block_poses", "executed_grasped",
+              "upper", "prior_mean", "grasp_delay", "release_delay", "executed_grasped",
               "final_poses", "final_joints")
+#: per-step executed arrays, kept for the first :data:`RECORDED` episodes only (the
+#: pictures); the scores need only the settled state after each stage
+STEP_KEYS = {"executed_joints": "recorded_joints",
+             "executed_block_poses": "recorded_block_poses"}
+RECORDED = 6
 
 
 @register_task("kuka_tower")
@@ -185,12 +189,17 @@ class KukaTowerTask(KukaTask):
     def merge_stages(self, episodes: dict[str, np.ndarray], stages: list[dict[str, np.ndarray]]
                      ) -> dict[str, np.ndarray]:
         """One ``plans`` dict: each of :data:`STAGE_KEYS` stacked to (E, S, ...), the
-        episodes' ``kind``, ``pairs``, start ``blocks`` / ``q0`` (``start_blocks`` /
-        ``start_q``), the scorer's per-episode arrays, and the scalars of stage 1."""
+        per-step executions of the first :data:`RECORDED` episodes (``recorded_joints``
+        (R, S, H, 7), ``recorded_block_poses`` (R, S, H, nb, 7)), the episodes' ``kind``,
+        ``pairs``, start ``blocks`` / ``q0`` (``start_blocks`` / ``start_q``), the
+        scorer's per-episode arrays, and the scalars of stage 1."""
         plans: dict[str, np.ndarray] = {}
         for key in STAGE_KEYS:
             if all(key in st for st in stages):
                 plans[key] = np.stack([np.asarray(st[key]) for st in stages], 1)
+        for key, name in STEP_KEYS.items():
+            plans[name] = np.stack([np.asarray(st[key][:RECORDED], np.float32)
+                                    for st in stages], 1)
         for key, value in stages[0].items():
             if np.ndim(value) == 0:
                 plans[key] = np.asarray(value)

@@ -20,9 +20,6 @@ import numpy as np  # noqa: E402
 from hdiff.tasks.kuka.kinematics import link_origins_np  # noqa: E402
 from hdiff.tasks.kuka.viz import draw_scene, log_arm_and_blocks  # noqa: E402
 
-#: episodes in a Rerun recording of an evaluation (each spans S·H steps)
-MAX_RECORDED = 6
-
 
 def _title(plans: dict[str, np.ndarray], e: int, s: int) -> str:
     kind = str(np.asarray(plans["kind_names"])[int(plans["kind"][e])])
@@ -32,15 +29,16 @@ def _title(plans: dict[str, np.ndarray], e: int, s: int) -> str:
 
 
 def plot_episodes(plans: dict[str, np.ndarray], path: Path, max_episodes: int = 2) -> Path:
-    """One row per episode, one panel per stage: the arm at the stage's last executed
-    step, the executed tool path and the settled blocks (grasp block o, release block s)."""
-    e_n, s_n = np.asarray(plans["joints"]).shape[:2]
+    """One row per recorded episode, one panel per stage: the arm at the stage's last
+    executed step, the executed tool path and the settled blocks (grasp block o, release
+    block s)."""
+    e_n, s_n = np.asarray(plans["recorded_joints"]).shape[:2]
     rows = min(e_n, max_episodes)
     fig = plt.figure(figsize=(3.2 * s_n, 3.0 * rows))
     for e in range(rows):
         for s in range(s_n):
             ax = fig.add_subplot(rows, s_n, e * s_n + s + 1, projection="3d")
-            q = np.asarray(plans["executed_joints"][e, s], np.float64)
+            q = np.asarray(plans["recorded_joints"][e, s], np.float64)
             origins = link_origins_np(q)
             draw_scene(ax, origins[-1], origins[:, -1], plans["final_poses"][e, s],
                        int(plans["pairs"][e, s, 0]), int(plans["pairs"][e, s, 1]),
@@ -53,15 +51,14 @@ def plot_episodes(plans: dict[str, np.ndarray], path: Path, max_episodes: int = 
     return path
 
 
-def log_episodes(plans: dict[str, np.ndarray], recording: Any,
-                 max_episodes: int = MAX_RECORDED) -> None:
-    """The first ``max_episodes`` episodes' executions under ``world/episode_<i>`` (arm,
-    blocks as pybullet moved them, tool path) and ``flags/episode_<i>`` (the executed
-    plan's flag of the stage's grasp block), on one ``step`` timeline across stages."""
-    joints = np.asarray(plans["executed_joints"])[:max_episodes]
+def log_episodes(plans: dict[str, np.ndarray], recording: Any) -> None:
+    """The recorded episodes' executions under ``world/episode_<i>`` (arm, blocks as
+    pybullet moved them, tool path) and ``flags/episode_<i>`` (the executed plan's flag of
+    the stage's grasp block), on one ``step`` timeline across stages."""
+    joints = np.asarray(plans["recorded_joints"])
     e_n, s_n, horizon = joints.shape[:3]
-    poses = np.asarray(plans["executed_block_poses"])[:max_episodes]
-    flags = np.asarray(plans["flags"])[:max_episodes]
+    poses = np.asarray(plans["recorded_block_poses"])
+    flags = np.asarray(plans["flags"])[:e_n]
     log_arm_and_blocks(recording, joints.reshape(e_n, s_n * horizon, 7),
                        poses.reshape(e_n, s_n * horizon, *poses.shape[3:]),
                        flags.reshape(e_n, s_n * horizon), prefix="episode")
