@@ -16,9 +16,9 @@ from analysis.paper import method_label
 from analysis.runs import RunSet, seed_key
 from analysis.stats import mean_estimate, success_estimate
 from analysis.tables import MISSING, Table, format_estimate
+from hdiff.tasks.kuka_tower.goals import KINDS
 
 TOWER_TASK = "kuka_tower"
-KINDS = ("conditional", "unconditional", "rearrangement")
 COLUMNS = ["Tower task", "Method", "Partial credit", "Full tower", "Per seed (credit)",
            "First failure at stage 1 / 2 / 3", "Cause: grasp / place / knocked",
            "Seeds done"]

@@ -320,7 +320,6 @@ def run_bench(name: str, *args: str) -> None:
 def test_bench_sampling_runs_every_method_at_few_calls(workdir, trained, tmp_path):
     import csv
 
-
     argv = ["sampling", "--experiment", "hdiff", "--task", "maze2d_umaze", "--seed", "0",
             "--data-dir", str(workdir / "data"), "--upper-windows", "8",
             "--scale", "smoke", "--tracking-uri", f"sqlite:///{workdir / 'mlflow.db'}",

@@ -15,6 +15,8 @@ Layouts (world units: rad, m):
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
@@ -35,6 +37,7 @@ from hdiff.tasks.kuka.demos import (
     sample_layout,
     sample_q0,
     script_motion,
+    single_demo,
 )
 from hdiff.tasks.kuka.keys import (
     bin_steps,
@@ -167,6 +170,9 @@ class KukaTask(Task):
     lower_positions_only = True
     single_level_extra = True  # Diffuser/EDMP also diffuse the contact flag
     single_level_cond = True   # ... and see the task vector upper_cond (docs/kuka.md)
+    #: one datagen attempt (:mod:`datagen`), and how many demos a valid one gives
+    demo_attempt = staticmethod(single_demo)
+    demos_per_attempt = 1
 
     def __init__(self, cfg: DictConfig):
         super().__init__(cfg)
@@ -194,12 +200,19 @@ class KukaTask(Task):
         return f"hdiff-datagen task={self.name} data_dir={data_dir}"
 
     def generate_dataset(self, data_dir: Path, seed: int, overrides: dict[str, Any]) -> Path:
+        """:func:`datagen.generate_to` with this task's :attr:`demo_attempt`, which gives
+        :attr:`demos_per_attempt` demos (``n_demos`` must be a multiple of it)."""
         n = overrides.get("n_demos")
-        n = self.cfg.datagen.n_demos if n is None else n
+        n = int(self.cfg.datagen.n_demos if n is None else n)
+        if n % self.demos_per_attempt:
+            raise ValueError(f"n_demos={n}: an attempt of {self.name} gives "
+                             f"{self.demos_per_attempt} demos, so ask for a multiple of "
+                             f"{self.demos_per_attempt}")
         workers = overrides.get("workers")
         workers = self.cfg.datagen.get("workers") if workers is None else workers
-        return generate_to(Path(data_dir) / self.name, self.name, self.demo_cfg, int(n),
-                           int(seed), workers, progress=bool(overrides.get("progress", True)))
+        return generate_to(Path(data_dir) / self.name, self.name, self.demo_cfg, n, int(seed),
+                           workers, progress=bool(overrides.get("progress", True)),
+                           attempt=type(self).demo_attempt)
 
     def dataset(self, data_dir: Path, split: str = "train") -> KukaDataset:
         arrays, meta = storage.read(Path(data_dir) / self.name, self.name,
@@ -299,10 +312,8 @@ class KukaTask(Task):
         the grasp and release steps of that script without slack (the fastest demo)."""
         n = int(self.cfg.eval.n_tasks if n is None else n)
         seed = int(self.cfg.eval.seed if seed is None else seed)
-        cfg = self.demo_cfg
-        scene = Scene(cfg.dt, cfg.substeps, cfg.settle_steps)
         rows: list[dict[str, np.ndarray]] = []
-        try:
+        with self.scene() as scene:
             for i in range(n):
                 for k in range(1000):
                     row = self._eval_task(scene, np.random.default_rng([seed, i, k]))
@@ -313,14 +324,30 @@ class KukaTask(Task):
                     raise ValueError(f"no feasible evaluation scene for task {i} in 1000 "
                                      "draws; loosen the datagen settings in "
                                      "conf/task/kuka_stack.yaml")
-        finally:
-            scene.close()
+        return self.stack_rows(rows)
+
+    def stack_rows(self, rows: list[dict]) -> dict[str, np.ndarray]:
+        """Condition rows (:meth:`task_row`'s) stacked, plus the inpainting of step 0 to
+        each row's ``q0``."""
         out = {key: np.stack([r[key] for r in rows]) for key in rows[0]}
-        mask = np.zeros((n, self.horizon, 7), dtype=bool)
+        mask = np.zeros((len(rows), self.horizon, 7), dtype=bool)
         mask[:, 0] = True
-        values = np.zeros((n, self.horizon, 7), dtype=np.float32)
+        values = np.zeros((len(rows), self.horizon, 7), dtype=np.float32)
         values[:, 0] = out["q0"]
         return {**out, "inpaint_mask": mask, "inpaint_values": values}
+
+    @contextmanager
+    def scene(self, scene: Scene | None = None) -> Iterator[Scene]:
+        """``scene`` itself, or a new pybullet client of this task's physics, closed at the
+        end of the block."""
+        if scene is not None:
+            yield scene
+            return
+        own = Scene(self.dt, self.demo_cfg.substeps, self.demo_cfg.settle_steps)
+        try:
+            yield own
+        finally:
+            own.close()
 
     def _eval_task(self, scene: Scene, rng: np.random.Generator) -> dict | None:
         cfg = self.demo_cfg

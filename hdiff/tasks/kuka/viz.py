@@ -76,6 +76,11 @@ def plot_plans(plans: dict[str, np.ndarray], path: Path, max_plans: int = 8) -> 
                 " (ok)" if plans["success"][i] else " (fail)")
             draw_scene(ax, origins[t], ee[: t + 1], motion[i, t], int(plans["grasp_block"][i]),
                        int(plans["release_block"][i]), f"plan {i} {label}{verdict}")
+    return save_png(fig, path)
+
+
+def save_png(fig, path: Path) -> Path:
+    """Lay out, write ``path`` (its folder created) at 90 dpi, close the figure."""
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -33,13 +33,12 @@ from omegaconf import DictConfig
 from hdiff.tasks import register_task
 from hdiff.tasks.kuka import KukaTask
 from hdiff.tasks.kuka import score as stage_score
-from hdiff.tasks.kuka.datagen import generate_to
 from hdiff.tasks.kuka.demos import sample_q0
-from hdiff.tasks.kuka.scene import Scene, is_on_top
+from hdiff.tasks.kuka.scene import Scene
 from hdiff.tasks.kuka_tower import viz
 from hdiff.tasks.kuka_tower.demos import tower_episode
 from hdiff.tasks.kuka_tower.goals import KINDS, check_kinds, sample_start
-from hdiff.tasks.kuka_tower.scoring import score_episodes, summarise
+from hdiff.tasks.kuka_tower.scoring import pairs_hold, score_episodes, summarise
 
 #: per-stage arrays of an episode's plans that :meth:`KukaTowerTask.merge_stages` keeps
 STAGE_KEYS = ("joints", "flags", "raw_flags", "key_fallback", "grasp_block", "release_block",
@@ -58,23 +57,16 @@ RECORDED = 6
 class KukaTowerTask(KukaTask):
     """Staged tower building; configured by ``conf/task/kuka_tower.yaml``."""
 
+    demo_attempt = staticmethod(tower_episode)
+    demos_per_attempt = 3       # one per stage (n_blocks - 1 for the 4 blocks)
+
     def __init__(self, cfg: DictConfig):
         super().__init__(cfg)
         self.kinds = check_kinds(cfg.towers.kinds)
         self.n_stages = self.n_blocks - 1
-
-    # ---- data ------------------------------------------------------------------------
-    def generate_dataset(self, data_dir: Path, seed: int, overrides: dict[str, Any]) -> Path:
-        n = overrides.get("n_demos")
-        n = int(self.cfg.datagen.n_demos if n is None else n)
-        if n % self.n_stages:
-            raise ValueError(f"n_demos={n}: a tower episode gives {self.n_stages} stage "
-                             f"demos, so ask for a multiple of {self.n_stages}")
-        workers = overrides.get("workers")
-        workers = self.cfg.datagen.get("workers") if workers is None else workers
-        return generate_to(Path(data_dir) / self.name, self.name, self.demo_cfg, n, int(seed),
-                           workers, progress=bool(overrides.get("progress", True)),
-                           attempt=tower_episode)
+        if self.n_stages != self.demos_per_attempt:
+            raise ValueError(f"task.n_blocks={self.n_blocks}: the tower tasks build 4 blocks "
+                             "in 3 stages (hdiff/tasks/kuka_tower/goals.py); use n_blocks=4")
 
     # ---- episodes --------------------------------------------------------------------
     def eval_conditions(self, n: int | None = None, seed: int | None = None
@@ -82,8 +74,7 @@ class KukaTowerTask(KukaTask):
         """``n`` (default ``eval.n_tasks``) episodes per tower task in ``towers.kinds``,
         E = n·K in all: ``kind`` (E,) index into :data:`goals.KINDS`, ``pairs`` (E, S, 2),
         start ``blocks`` (E, nb, 7) and ``q0`` (E, 7), ``rng_key`` (E, 4) (the seed of each
-        stage's oracle script), ``oracle_redraws`` (E,) and ``upper_cond`` (E, c) of stage
-        1 (so callers can count episodes)."""
+        stage's oracle script) and ``oracle_redraws`` (E,)."""
         n = int(self.cfg.eval.n_tasks if n is None else n)
         seed = int(self.cfg.eval.seed if seed is None else seed)
         return dict(_episodes(self, n, seed))
@@ -123,10 +114,8 @@ class KukaTowerTask(KukaTask):
         (:meth:`task_row`) for the stage's pair, plus ``reference`` (E, H, 8), the oracle's
         joints and flags (the fastest demo script from this state; holding still with no
         flag where IK or timing rule it out, ``reference_ok`` False)."""
-        own = scene is None
-        scene = scene or Scene(self.dt, self.demo_cfg.substeps, self.demo_cfg.settle_steps)
         rows = []
-        try:
+        with self.scene(scene) as scene:
             for e in range(len(state["q"])):
                 rng = np.random.default_rng([*episodes["rng_key"][e].tolist(), stage])
                 g, r = (int(v) for v in episodes["pairs"][e, stage])
@@ -137,18 +126,9 @@ class KukaTowerTask(KukaTask):
                 else:
                     ref = np.concatenate([script.joints, script.flags[:, None]], 1)
                 rows.append({**row, "reference": ref.astype(np.float32),
-                             "reference_ok": np.bool_(script is not None)})
-        finally:
-            if own:
-                scene.close()
-        out = {key: np.stack([r[key] for r in rows]) for key in rows[0]}
-        e = len(rows)
-        mask = np.zeros((e, self.horizon, 7), dtype=bool)
-        mask[:, 0] = True
-        values = np.zeros((e, self.horizon, 7), dtype=np.float32)
-        values[:, 0] = out["q0"]
-        return {**out, "inpaint_mask": mask, "inpaint_values": values,
-                "stage": np.full(e, stage, np.int64)}
+                             "reference_ok": np.bool_(script is not None),
+                             "stage": np.int64(stage)})
+        return self.stack_rows(rows)
 
     def execute_stage(self, plans: dict[str, np.ndarray], state: dict[str, np.ndarray],
                       scene: Scene | None = None) -> dict[str, np.ndarray]:
@@ -158,14 +138,12 @@ class KukaTowerTask(KukaTask):
         (E, H, nb, 7), ``executed_grasped`` (E,),
         ``executed_success`` (E,) and the settled ``final_poses`` / ``final_joints`` to
         ``plans``; returns the new state (those last two, read back)."""
-        own = scene is None
         cfg = self.demo_cfg
-        scene = scene or Scene(self.dt, cfg.substeps, cfg.settle_steps)
         tol = float(self.cfg.eval.grasp_tol)
         out: dict[str, list] = {k: [] for k in ("executed_joints", "executed_block_poses",
                                                 "executed_grasped", "final_poses",
                                                 "final_joints")}
-        try:
+        with self.scene(scene) as scene:
             for e in range(len(state["q"])):
                 res = scene.execute(np.asarray(plans["joints"][e], np.float64),
                                     np.asarray(plans["flags"][e]), int(plans["grasp_block"][e]),
@@ -174,16 +152,10 @@ class KukaTowerTask(KukaTask):
                 for key, value in zip(out, (res.joints, res.block_poses, res.grasped,
                                             res.final_poses, res.final_joints), strict=True):
                     out[key].append(value)
-        finally:
-            if own:
-                scene.close()
         stacked = {k: np.asarray(v) for k, v in out.items()}
         plans.update(stacked)
-        g = np.asarray(plans["grasp_block"])
-        rows = np.arange(len(g))
-        r = np.asarray(plans["release_block"])
-        plans["executed_success"] = np.asarray(
-            is_on_top(stacked["final_poses"][rows, g], stacked["final_poses"][rows, r]))
+        pair = np.stack([plans["grasp_block"], plans["release_block"]], -1)[:, None]
+        plans["executed_success"] = pairs_hold(stacked["final_poses"], pair)[:, 0]
         return {"q": stacked["final_joints"], "blocks": stacked["final_poses"]}
 
     def merge_stages(self, episodes: dict[str, np.ndarray], stages: list[dict[str, np.ndarray]]
@@ -262,9 +234,8 @@ def _episodes(task: KukaTowerTask, n: int, seed: int) -> dict[str, np.ndarray]:
     process for each (config, n, seed): drawing them replays the oracle in pybullet."""
     key = (repr(task.cfg), n, seed)
     if key not in _EPISODE_CACHE:
-        scene = Scene(task.dt, task.demo_cfg.substeps, task.demo_cfg.settle_steps)
         rows = []
-        try:
+        with task.scene() as scene:
             for kind in task.kinds:
                 k_index = KINDS.index(kind)
                 for i in range(n):
@@ -277,12 +248,7 @@ def _episodes(task: KukaTowerTask, n: int, seed: int) -> dict[str, np.ndarray]:
                         raise ValueError(f"no {kind} episode the oracle can build for task {i} "
                                          "in 1000 draws; loosen the datagen settings in "
                                          "conf/task/kuka_tower.yaml")
-        finally:
-            scene.close()
-        eps = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
-        state = task.start_state(eps)
-        eps["upper_cond"] = task.stage_conditions(eps, state, 0)["upper_cond"]
-        _EPISODE_CACHE[key] = eps
+        _EPISODE_CACHE[key] = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
     return {k: v.copy() for k, v in _EPISODE_CACHE[key].items()}
 
 

@@ -18,7 +18,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from hdiff.tasks.kuka.kinematics import link_origins_np  # noqa: E402
-from hdiff.tasks.kuka.viz import draw_scene, log_arm_and_blocks  # noqa: E402
+from hdiff.tasks.kuka.viz import draw_scene, log_arm_and_blocks, save_png  # noqa: E402
 
 
 def _title(plans: dict[str, np.ndarray], e: int, s: int) -> str:
@@ -43,12 +43,7 @@ def plot_episodes(plans: dict[str, np.ndarray], path: Path, max_episodes: int = 
             draw_scene(ax, origins[-1], origins[:, -1], plans["final_poses"][e, s],
                        int(plans["pairs"][e, s, 0]), int(plans["pairs"][e, s, 1]),
                        _title(plans, e, s))
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_png(fig, path)
 
 
 def log_episodes(plans: dict[str, np.ndarray], recording: Any) -> None:
