@@ -8,7 +8,9 @@ task and method, the point at step s is the mean over the seeds that logged s:
 * success (Maze2D: open loop, ``curve/success_rate``; KUKA: executed in pybullet,
   ``curve/executed_success_rate``): with ≥ 2 seeds the Student-t 95 % interval across
   seeds, with one the Wilson interval of its k successes out of n tasks; clipped to [0, 1];
-* AR (``curve/roughness``), with the data's AR as the reference line.
+* AR (``curve/roughness``), with the data's AR as the reference line;
+* on KUKA also the geometric success (``curve/success_rate``), in the CSV only: the prior
+  alone saturates it (gp_mean 100), so it is not the figure's headline.
 
 gp_mean trains nothing: its final evaluation is a flat line with its interval.  A curve
 has reached a *plateau* when its last two points lie within each other's interval.
@@ -40,6 +42,8 @@ from analysis.stats import t_interval, wilson_interval  # noqa: E402
 #: per task family: (success metric, its name in legends)
 SUCCESS = {"maze2d": ("success_rate", "open-loop success"),
            "kuka": ("executed_success_rate", "executed success")}
+#: per task family: further metrics written to the CSV (not plotted)
+CSV_ALSO = {"kuka": ("success_rate",)}
 AR = "roughness"
 LEVELS = (0.5, 0.8)
 AR_WITHIN = 0.10
@@ -91,7 +95,7 @@ def collect(runs: RunSet) -> tuple[list[Points], dict[str, float], dict]:
     (task, method, metric) the per-seed histories (for steps to threshold)."""
     points, data_ar, per_seed = [], {}, {}
     for task in runs.tasks:
-        metrics = (success_metric(task), AR)
+        metrics = (success_metric(task), *CSV_ALSO.get(task_family(task), ()), AR)
         for method in runs.methods:
             jobs = [j for j in runs.cells().values() if j.task == task
                     and j.method == method and j.train_run is not None]

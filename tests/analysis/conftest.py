@@ -14,8 +14,8 @@ The maze runs of ``t1`` also carry closed-loop metrics: success rate − 0.1 and
 D4RL score 100 · success rate. Training curves: ``eval/roughness`` and
 ``eval/success_rate`` at steps 100, 200, 300 (the 10-task monitor), and the saved
 training-efficiency points ``curve/<success>`` (maze: ``success_rate``, KUKA:
-``executed_success_rate``) and ``curve/roughness`` at steps 250, 500, 1000, 2000
-(:data:`CURVE`, + 0.01 · seed).
+``executed_success_rate``, and its geometric ``success_rate`` 0.1 higher) and
+``curve/roughness`` at steps 250, 500, 1000, 2000 (:data:`CURVE`, + 0.01 · seed).
 """
 
 from __future__ import annotations
@@ -147,6 +147,9 @@ def _build(root: Path) -> Store:
         for k, step in enumerate(CURVE_STEPS):
             metrics += [Metric(success, CURVE[method][0][k] + 0.01 * seed, 0, step),
                         Metric("curve/roughness", CURVE[method][1][k] + 0.01 * seed, 0, step)]
+            if not task.startswith("maze2d"):
+                metrics.append(Metric("curve/success_rate",
+                                      CURVE[method][0][k] + 0.1 + 0.01 * seed, 0, step))
         mlc.log_batch(train, metrics=metrics, params=[Param(k, v) for k, v in p.items()])
         ids[(task, method, seed, tuple(sorted((params or {}).items())))] = train
         if train_status is not None:

@@ -195,6 +195,12 @@ def test_training_efficiency_points_thresholds_and_figure(t1, tmp_path):
                 and r["step"] == "2000")
     assert float(last["mean"]) == pytest.approx(0.87) and last["seeds"] == "3"
     assert 0.0 <= float(last["low"]) < 0.87 < float(last["high"]) <= 1.0
+    kuka = {(r["method"], r["metric"], r["step"]): r for r in rows if r["task"] == "kuka_stack"}
+    # KUKA: executed success (the figure's), geometric success (CSV only) and AR
+    assert {m for _, m, _ in kuka} == {"executed_success_rate", "success_rate", "roughness"}
+    # 0.45 + 0.1 + 0.01 · seed over seeds 0, 1 and the still-training 2's logged point
+    geo = kuka[("diffuser", "success_rate", "2000")]
+    assert float(geo["mean"]) == pytest.approx(0.56) and geo["seeds"] == "3"
     table = (tmp_path / "steps_to_threshold.md").read_text()
     # best final 0.87: 0.5× = 0.435 (hgpmp at 250, Diffuser at 2000), 0.8× = 0.696 (hgpmp
     # at 500, Diffuser never within its 2000 steps)
