@@ -8,7 +8,8 @@ task and method, the point at step s is the mean over the seeds that logged s:
 * success (Maze2D: open loop, ``curve/success_rate``; KUKA: executed in pybullet,
   ``curve/executed_success_rate``): with ≥ 2 seeds the Student-t 95 % interval across
   seeds, with one the Wilson interval of its k successes out of n tasks; clipped to [0, 1];
-* AR (``curve/roughness``), with the data's AR as the reference line;
+* AR (``curve/roughness``), with the data's AR as the reference line; its interval is
+  clipped below at 0 (AR is a mean of step lengths);
 * on KUKA also the geometric success (``curve/success_rate``), in the CSV only: the prior
   alone saturates it (gp_mean 100), so it is not the figure's headline.
 
@@ -70,8 +71,9 @@ class Points:
             mean, low, high = vals[0], est.low, est.high
         else:
             mean = low = high = vals[0]
+        low = max(0.0, low)          # success and AR are both non-negative
         if self.metric != AR:
-            low, high = max(0.0, low), min(1.0, high)
+            high = min(1.0, high)
         return mean, low, high
 
     @property

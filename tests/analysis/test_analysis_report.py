@@ -213,3 +213,15 @@ def test_training_efficiency_points_thresholds_and_figure(t1, tmp_path):
         "0/3 | **no** (still changing) |" in table
     assert (tmp_path / "training_efficiency.png").stat().st_size > 10_000
     assert any(p.name == "training_efficiency.pdf" for p in files)
+
+
+def test_training_efficiency_intervals_stay_in_their_metrics_range():
+    """Two seeds far apart give a Student-t interval wider than the values (t = 12.7):
+    success is clipped to [0, 1], AR (a mean of step lengths) below at 0 only."""
+    from analysis.efficiency import AR, Points
+
+    ar = Points("maze2d_umaze", "diffuser", AR, {250: [0.05, 0.30]}, n_tasks=100)
+    mean, low, high = ar.interval(250)
+    assert mean == pytest.approx(0.175) and low == 0.0 and high > 0.30
+    sr = Points("maze2d_umaze", "diffuser", "success_rate", {250: [0.1, 0.9]}, n_tasks=100)
+    assert sr.interval(250) == (pytest.approx(0.5), 0.0, 1.0)
