@@ -70,11 +70,19 @@ def test_a_failed_look_up_creates_no_store_and_no_folder(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def _sigint_as_at_a_terminal() -> None:
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_in_datagen_is_one_line_quickly_and_leaves_no_partial_dataset(tmp_path):
     env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
+    # as a terminal's foreground job gets it: a suite started in the background of a
+    # non-interactive shell (`make test &`) inherits SIGINT ignored, and so would the CLI
     proc = subprocess.Popen([str(BIN / "hdiff-datagen"), "task=maze2d_umaze",
                              "n_steps=3000000", "workers=2", f"data_dir={tmp_path}"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=_sigint_as_at_a_terminal)
     time.sleep(8.0)                                   # imported, the workers simulating
     assert proc.poll() is None, proc.communicate()
     sent = time.monotonic()
