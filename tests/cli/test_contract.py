@@ -10,6 +10,7 @@ import time
 
 import pytest
 
+from hdiff.cli.replay import _default_stop_signals
 from tests.cli.conftest import BIN, cli, common
 from tests.cli.test_user_errors import _one_line, _runs
 
@@ -70,11 +71,6 @@ def test_a_failed_look_up_creates_no_store_and_no_folder(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def _sigint_as_at_a_terminal() -> None:
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 def test_ctrl_c_in_datagen_is_one_line_quickly_and_leaves_no_partial_dataset(tmp_path):
     env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
     # as a terminal's foreground job gets it: a suite started in the background of a
@@ -82,7 +78,7 @@ def test_ctrl_c_in_datagen_is_one_line_quickly_and_leaves_no_partial_dataset(tmp
     proc = subprocess.Popen([str(BIN / "hdiff-datagen"), "task=maze2d_umaze",
                              "n_steps=3000000", "workers=2", f"data_dir={tmp_path}"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                            preexec_fn=_sigint_as_at_a_terminal)
+                            preexec_fn=_default_stop_signals)
     time.sleep(8.0)                                   # imported, the workers simulating
     assert proc.poll() is None, proc.communicate()
     sent = time.monotonic()
