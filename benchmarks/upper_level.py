@@ -6,7 +6,9 @@ accepted, e.g. ``experiment.upper.prediction=x0``) with Adam and its EMA, and at
 ``--evals`` steps samples the EMA model on ``--n-windows`` held-out (``val``) windows,
 ``--samples`` key sets each (:func:`hdiff.pipeline.upper_report.assess_upper`): the
 waypoint-in-wall and segment-in-wall rates, and the position error against the straight
-line's.  One line per evaluation, and a CSV with ``--out``.
+line's.  One line per evaluation, and with ``--out`` a CSV rewritten after each one (a run
+stopped with Ctrl-C keeps the points it has).  ``threads=N`` among the overrides sets torch's
+threads, as for ``hdiff-train``.
 
 Run: ``hdiff-bench upper_level --task maze2d_medium --steps 20000 --evals 2500 5000 10000
 20000 --data-dir data -- experiment.upper.prediction=x0 experiment.upper.lr=1e-3``.
@@ -23,6 +25,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
+from hdiff.pipeline import fair_share
 from hdiff.pipeline.config import upper_config, validate
 from hdiff.pipeline.upper_report import assess_upper
 from hdiff.planners.stats import dataset_stats
@@ -51,6 +54,8 @@ def main() -> None:
                                           f"data_dir={args.data_dir}", f"seed={args.seed}",
                                           *args.overrides])
     validate(cfg)
+    if cfg.get("threads"):   # threads=N, as for hdiff-train (else hdiff-bench's fair share)
+        fair_share.resize(int(cfg.threads))
     task = get_task(cfg.task)
     data = task.dataset(Path(args.data_dir), "train")
     stats = dataset_stats(task, data, OmegaConf.to_container(cfg.method, resolve=True),
@@ -78,14 +83,21 @@ def main() -> None:
                        **{k: v for k, v in metrics.items() if not k[-1].isdigit()}}
                 rows.append(row)
                 print("  ".join(f"{k} {v:.4g}" for k, v in row.items()), flush=True)
+                if args.out:   # after every evaluation: a stopped run keeps its points
+                    write_rows(args.out / "upper_level.csv", rows)
             if step >= args.steps:
                 break
-    if args.out and rows:
-        args.out.mkdir(parents=True, exist_ok=True)
-        with (args.out / "upper_level.csv").open("w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
+
+
+def write_rows(path: Path, rows: list[dict]) -> None:
+    """Write ``rows`` as a CSV, through a temporary file so a reader never sees half of it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    tmp.replace(path)
 
 
 if __name__ == "__main__":

@@ -441,10 +441,11 @@ def test_bench_upper_level_reports_held_out_figures_as_it_trains(workdir, traine
     run_bench("upper_level", "--task", "maze2d_umaze", "--experiment", "smoke", "--steps", "6",
               "--evals", "3", "6", "--n-windows", "5", "--data-dir", str(workdir / "data"),
               "--out", str(tmp_path), "--", "experiment.upper.prediction=x0",
-              "experiment.upper.cond_freqs=2")
+              "experiment.upper.cond_freqs=2", "threads=1")
     with (tmp_path / "upper_level.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert [r["step"] for r in rows] == ["3", "6"]
+    assert not (tmp_path / "upper_level.csv.tmp").exists()
     for r in rows:
         assert 0 <= float(r["waypoint_collision_rate"]) <= 1 and float(r["line_error"]) > 0
 
