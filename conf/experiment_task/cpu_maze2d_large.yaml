@@ -1,12 +1,14 @@
 # @package experiment
-# Maze2D large at cpu scale (merged over conf/experiment/cpu.yaml when task=maze2d_large): the
-# upper level predicts x0 (not eps), sees Fourier features of start and goal, and trains
-# 60000 steps at lr 1e-3.  Chosen on 500 held-out medium windows (results/cpu/README.md,
-# "Upper level"): after 10k steps, waypoint sets with a waypoint in a wall were 82% (eps,
-# lr 1e-3), 22% (x0) and 19% (x0 + Fourier features); x0 + Fourier reached 12.5% at 20k.
-# The lower levels keep cpu.yaml's schedule.
+# Maze2D large at cpu scale (merged over conf/experiment/cpu.yaml when task=maze2d_large):
+# the upper level is the KeyTransformer (width 128, 4 layers), predicts x0 (not eps), sees
+# Fourier features of start and goal, and trains 20000 steps at lr 1e-3.  Chosen on held-out
+# large windows (results/cpu/upper_level/large_transformer.csv, docs/maze2d.md): waypoint
+# sets with a waypoint in a wall 36.5 / 27.0 / 18.3 % at 5k / 10k / 20k steps (the data's own
+# 1.6 %), against the key MLP's 46.9 % at 60k.  20k steps take ~41 min on one CPU thread; it
+# was still improving there.  The lower levels keep cpu.yaml's schedule.
 upper:
-  steps: 60000
+  steps: 20000
   lr: 1.0e-3
   prediction: x0
   cond_freqs: 4
+  net: {kind: key_transformer, width: 128, n_layers: 4, hidden: null, n_blocks: null}

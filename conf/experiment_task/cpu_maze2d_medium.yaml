@@ -1,12 +1,14 @@
 # @package experiment
-# Maze2D medium at cpu scale (merged over conf/experiment/cpu.yaml when task=maze2d_medium): the
-# upper level predicts x0 (not eps), sees Fourier features of start and goal, and trains
-# 40000 steps at lr 1e-3.  Chosen on 500 held-out medium windows (results/cpu/README.md,
-# "Upper level"): after 10k steps, waypoint sets with a waypoint in a wall were 82% (eps,
-# lr 1e-3), 22% (x0) and 19% (x0 + Fourier features); x0 + Fourier reached 12.5% at 20k.
-# The lower levels keep cpu.yaml's schedule.
+# Maze2D medium at cpu scale (merged over conf/experiment/cpu.yaml when task=maze2d_medium):
+# the upper level is the KeyTransformer (width 128, 4 layers), predicts x0 (not eps), sees
+# Fourier features of start and goal, and trains 10000 steps at lr 1e-3.  Chosen on held-out
+# medium windows (results/cpu/README.md, "The transformer upper level"; docs/maze2d.md):
+# waypoint sets with a waypoint in a wall 5.3 % at 10k steps (the data's own 3.2 %), against
+# the key MLP's 13.0 % at 40k (x0 + Fourier) and 93 % with eps.  The lower levels keep
+# cpu.yaml's schedule.
 upper:
-  steps: 40000
+  steps: 10000
   lr: 1.0e-3
   prediction: x0
   cond_freqs: 4
+  net: {kind: key_transformer, width: 128, n_layers: 4, hidden: null, n_blocks: null}

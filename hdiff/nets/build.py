@@ -50,8 +50,12 @@ def _as_dict(cfg: Any) -> dict[str, Any]:
 
 
 def build_net(cfg: Any, **overrides: Any) -> nn.Module:
-    """Instantiate ``NETS[cfg.kind]`` with the node's other keys, updated by ``overrides``."""
-    kwargs = _as_dict(cfg) | overrides
+    """Instantiate ``NETS[cfg.kind]`` with the node's other keys, updated by ``overrides``.
+
+    A key set to null is left out (the class default), so a config merged over another
+    can switch ``kind`` and unset the options of the kind it replaces, e.g.
+    ``{kind: key_transformer, width: 128, hidden: null}`` over a ``key_mlp`` node."""
+    kwargs = {k: v for k, v in (_as_dict(cfg) | overrides).items() if v is not None}
     kind = kwargs.pop("kind", None)
     if kind not in NETS:
         raise ValueError(f"unknown network kind {kind!r}; set kind to one of {sorted(NETS)}")
