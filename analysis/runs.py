@@ -15,9 +15,10 @@ child is a re-evaluation made before re-evaluations were tagged, which also over
 model file) is a job of its own. A run belongs to sweep ``S`` when its tag ``hdiff.sweep``
 is ``S`` or it carries ``hdiff.sweep.S = 1`` (a finished run reused by a later sweep).
 
-The expected grid is the product of the tasks, methods and seeds seen in the runs, unless
-given explicitly (or by the sweep parent's params ``sweep.params.task`` / ``.method`` /
-``.seed``, comma-separated); every grid cell without a finished evaluation is *missing*.
+The expected grid is the product of the tasks, methods and seeds the sweep's launches asked
+for (the union over its launches, :func:`expected_values`), or of those seen in the runs when
+no launch recorded them, unless given explicitly; every grid cell without a finished
+evaluation is *missing*.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from analysis.paper import order_methods, order_tasks
+from hdiff.pipeline.sweep import LAUNCH_TAG
 from hdiff.tracking import PARENT, TAG, client, resolve_tracking_uri, retry_locked
 
 if TYPE_CHECKING:
@@ -391,13 +393,28 @@ def method_of(tags: dict[str, str], select_n: str | None = None) -> str:
     return f"{method}+select{select_n}" if select_n else method
 
 
-def _grid(values: Sequence[str] | None, parent: Run | None, key: str, seen: list[str]
+def expected_values(parents: Sequence[Run], key: str) -> list[str]:
+    """The values of ``key`` (``task``, ``method``, ``seed``) that the launches of a sweep
+    asked for: the union, in order of first appearance, of every parent's first grid
+    (params ``sweep.params.<key>``) and every launch's (tags
+    ``hdiff.sweep.launch.<id>.<key>``, :func:`hdiff.pipeline.sweep.sweep_parent`), so a
+    sweep launched in parts (``method=a`` then ``method=b``) expects both."""
+    lists = []
+    for parent in sorted(parents, key=lambda r: r.info.start_time or 0):
+        if f"sweep.params.{key}" in parent.data.params:
+            lists.append(parent.data.params[f"sweep.params.{key}"])
+        launches = sorted(t for t in parent.data.tags
+                          if t.startswith(LAUNCH_TAG) and t.endswith(f".{key}"))
+        lists += [parent.data.tags[t] for t in launches]
+    values = (v.strip() for text in lists for v in text.split(","))
+    return list(dict.fromkeys(values))
+
+
+def _grid(values: Sequence[str] | None, parents: Sequence[Run], key: str, seen: list[str]
           ) -> list[str]:
     if values:
         return [str(v) for v in values]
-    if parent is not None and f"sweep.params.{key}" in parent.data.params:
-        return [v.strip() for v in parent.data.params[f"sweep.params.{key}"].split(",")]
-    return seen
+    return expected_values(parents, key) or seen
 
 
 def load_runs(tracking_uri: str | None = None, sweep: str | None = None,
@@ -420,13 +437,13 @@ def load_runs(tracking_uri: str | None = None, sweep: str | None = None,
                          "name (mlflow ui), the scale (--scale) and the store (--tracking-uri)")
     notes = []
     if sweep and len(parents) > 1:
-        notes.append(f"{len(parents)} parent runs carry sweep {sweep!r}; using the newest, "
-                     f"{parent.info.run_id}")
+        notes.append(f"{len(parents)} parent runs carry sweep {sweep!r}; the grid is the "
+                     f"union of their launches, the newest ({parent.info.run_id}) is named")
     return RunSet(
         tracking_uri=uri, source=source, jobs=jobs,
-        tasks=order_tasks(_grid(tasks, parent, "task", [j.task for j in jobs])),
-        methods=order_methods(_grid(methods, parent, "method", [j.method for j in jobs])),
-        seeds=sorted(set(_grid([str(s) for s in seeds] if seeds else None, parent, "seed",
+        tasks=order_tasks(_grid(tasks, parents, "task", [j.task for j in jobs])),
+        methods=order_methods(_grid(methods, parents, "method", [j.method for j in jobs])),
+        seeds=sorted(set(_grid([str(s) for s in seeds] if seeds else None, parents, "seed",
                                [j.seed for j in jobs])), key=seed_key),
         parent_run_id=parent.info.run_id if parent is not None else None, notes=notes)
 

@@ -31,26 +31,36 @@ from hdiff.tracking import (
     retry_locked,
 )
 
+#: tag prefix of one launch's grid: ``hdiff.sweep.launch.<launch id>.<key>`` = values
+LAUNCH_TAG = f"{TAG}sweep.launch."
+
 
 def sweep_parent(uri: str, experiment_id: str, name: str,
                  grid: dict[str, str] | None = None) -> str:
-    """Run id of the sweep's parent run, created on first use (with the sweep ``grid`` as
-    params ``sweep.params.<key>``, so the analysis can list jobs that never started; a
-    later launch with another grid keeps the first one: pass ``hdiff-report --tasks ...``)."""
+    """Run id of the sweep's parent run, created on first use.  Every launch's ``grid``
+    goes on it as tags ``hdiff.sweep.launch.<launch id>.<key>`` (a fresh id per launch, so
+    two launches at once never overwrite each other), and the first one also as params
+    ``sweep.params.<key>``: the analysis expects the union of all launches' grids and can
+    list jobs that never started (:func:`analysis.runs.expected_values`)."""
     mlc = client(uri)
     flt = f"tags.`{TAG}sweep` = '{name}' and tags.`{TAG}role` = 'sweep'"
     found = retry_locked(lambda: mlc.search_runs([experiment_id], filter_string=flt,
                                                  order_by=["attributes.start_time ASC"],
                                                  max_results=1))
     if found:
-        return found[0].info.run_id
-    run = retry_locked(lambda: mlc.create_run(
-        experiment_id, run_name=f"sweep/{name}",
-        tags={f"{TAG}sweep": name, f"{TAG}role": "sweep"}))
+        run_id = found[0].info.run_id
+    else:
+        run_id = retry_locked(lambda: mlc.create_run(
+            experiment_id, run_name=f"sweep/{name}",
+            tags={f"{TAG}sweep": name, f"{TAG}role": "sweep"})).info.run_id
+        for key, values in (grid or {}).items():
+            retry_locked(lambda key=key, values=values: mlc.log_param(
+                run_id, f"sweep.params.{key}", values))
+    launch = f"{time.time_ns()}-{os.getpid()}"
     for key, values in (grid or {}).items():
-        retry_locked(lambda key=key, values=values: mlc.log_param(
-            run.info.run_id, f"sweep.params.{key}", values))
-    return run.info.run_id
+        retry_locked(lambda key=key, values=values: mlc.set_tag(
+            run_id, f"{LAUNCH_TAG}{launch}.{key}", values))
+    return run_id
 
 
 def launch_grid(params, overrides) -> dict[str, str]:

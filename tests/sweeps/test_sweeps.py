@@ -15,10 +15,13 @@ from hydra import compose, initialize_config_dir
 from mlflow import MlflowClient
 from omegaconf import OmegaConf
 
+from analysis.runs import expected_values
 from hdiff.cli import CONF_DIR
+from hdiff.nets.build import build_net
+from hdiff.nets.keynets import KeyMLP, KeyTransformer
 from hdiff.pipeline.callbacks import curve_steps
 from hdiff.pipeline.config import lower_config, upper_config, validate
-from hdiff.pipeline.sweep import launch_grid
+from hdiff.pipeline.sweep import launch_grid, sweep_parent
 
 SWEEPS = CONF_DIR.parent / "sweeps"
 FILES = sorted(p.stem for p in SWEEPS.glob("*.yaml"))
@@ -171,22 +174,46 @@ def test_launch_grid_takes_the_command_line_values():
     assert grid == {"task": "a,c", "method": "x,y", "seed": "0", "extra": "1,2"}
 
 
+def test_a_sweep_launched_in_parts_expects_every_launch(tmp_path):
+    """Each launch records its grid on the one parent run; the report's expected grid is
+    their union (the first launch's alone left later methods out, reporting 0 missing)."""
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    exp = MlflowClient(uri).create_experiment("e")
+    first = sweep_parent(uri, exp, "s", {"task": "maze2d_medium", "method": "gp_mean,hgpmp",
+                                         "seed": "0"})
+    again = sweep_parent(uri, exp, "s", {"task": "maze2d_large", "method": "diffuser",
+                                         "seed": "1,0"})
+    assert again == first
+    parent = MlflowClient(uri).get_run(first)
+    assert parent.data.params["sweep.params.method"] == "gp_mean,hgpmp"   # the first, kept
+    assert expected_values([parent], "method") == ["gp_mean", "hgpmp", "diffuser"]
+    assert expected_values([parent], "task") == ["maze2d_medium", "maze2d_large"]
+    assert expected_values([parent], "seed") == ["0", "1"]
+    assert expected_values([parent], "ablation") == []
+
+
 def test_maze_cpu_upper_levels_are_set_per_maze():
-    """conf/experiment_task/cpu_maze2d_{medium,large}.yaml: their upper levels predict x0,
-    see Fourier features of start and goal and train longer at lr 1e-3 (chosen on held-out
-    windows, results/cpu/README.md); umaze keeps cpu.yaml's eps upper level, so its Table I
-    runs stay valid; the lower levels are cpu.yaml's on every maze."""
+    """conf/experiment_task/cpu_maze2d_{medium,large}.yaml: their upper levels are the
+    KeyTransformer, predict x0, see Fourier features of start and goal and train 10k / 20k
+    steps at lr 1e-3 (chosen on held-out windows, results/cpu/README.md); umaze keeps
+    cpu.yaml's eps key-MLP upper level, so its Table I runs stay valid; the lower levels are
+    cpu.yaml's on every maze."""
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         umaze = compose("train", overrides=["task=maze2d_umaze", "experiment=cpu"])
         assert upper_config(umaze, {})["model"]["prediction"] == "eps"
         assert upper_config(umaze, {})["model"]["cond_freqs"] == 0
-        for maze, steps in (("medium", 40000), ("large", 60000)):
+        assert isinstance(build_net(umaze.experiment.upper.net, length=8, channels=4,
+                                    cond_dim=64), KeyMLP)
+        for maze, steps in (("medium", 10000), ("large", 20000)):
             cfg = compose("train", overrides=[f"task=maze2d_{maze}", "experiment=cpu",
                                               "method=hgpmp"])
             validate(cfg)
             up = upper_config(cfg, {})
             assert (up["model"]["prediction"], up["model"]["cond_freqs"]) == ("x0", 4)
             assert (cfg.experiment.upper.steps, up["optim"]["lr"]) == (steps, 1e-3)
+            net = build_net(cfg.experiment.upper.net, length=8, channels=4, cond_dim=64)
+            assert isinstance(net, KeyTransformer) and len(net.encoder.layers) == 4
+            assert net.inp.out_features == 128
             assert lower_config(cfg, {})["optim"] == lower_config(umaze, {})["optim"]
         for bad, match in (("experiment.upper.prediction=v", "experiment.upper.prediction"),
                            ("experiment.upper.cond_freqs=-1", "experiment.upper.cond_freqs")):
