@@ -6,6 +6,7 @@ inpaint: false
 structured_noise: true
 calibrated_ky: true    # K_y = the upper level's measured errors (false: conf/task key_var)
 ky_reference: truth    # K_y against the windows' true keys; nearest: against the nearest demonstrated key set (docs/maze2d.md)
+ky_estimator: mean_square   # K_y from the errors' mean square; median: the Gaussian fitting their bulk (docs/maze2d.md)
 ky_scale: 1.0
 gp:
   model: constant_velocity

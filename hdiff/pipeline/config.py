@@ -35,6 +35,9 @@ def validate(cfg: DictConfig) -> None:
     if method.get("ky_reference", "truth") not in ("truth", "nearest"):
         raise ValueError(f"method.ky_reference must be 'truth' or 'nearest', got "
                          f"{method.ky_reference!r}.")
+    if method.get("ky_estimator", "mean_square") not in ("mean_square", "median"):
+        raise ValueError(f"method.ky_estimator must be 'mean_square' or 'median', got "
+                         f"{method.ky_estimator!r}.")
     perturb = method.get("perturb", True)
     if not (isinstance(perturb, bool) or perturb == "upper"):
         raise ValueError(f"method.perturb must be true (Alg. 2's dC, dY), false or 'upper' "

@@ -330,9 +330,12 @@ def ensure_upper(cfg: DictConfig, task, dataset, stats: dict) -> tuple[dict, Upp
 
 
 def _nearest(upper, model: Path, cfg: DictConfig, run_id: str) -> None:
-    """A lower level with ``method.ky_reference=nearest`` needs that calibration."""
+    """A lower level with ``method.ky_reference=nearest`` or ``method.ky_estimator=median``
+    needs that calibration."""
     method = cfg.method
-    if method.get("ky_reference", "truth") == "nearest" and method.get("calibrated_ky", True):
+    if method.get("calibrated_ky", True) and (
+            method.get("ky_reference", "truth") == "nearest"
+            or method.get("ky_estimator", "mean_square") == "median"):
         complete_calibration(upper, model, cfg, run_id)
 
 

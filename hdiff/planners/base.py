@@ -179,20 +179,26 @@ class LowerPlanner(DiffusionModule):
         """The attached upper level's measured key errors, when ``method.calibrated_ky``
         (else None: the task config's fixed K_y and perturbation): against the windows'
         true keys (``method.ky_reference = truth``) or against the nearest demonstrated key
-        set (``nearest``, :mod:`hdiff.pipeline.upper_report`)."""
-        if not self.needs_upper or not self.config["method"].get("calibrated_ky", True):
+        set (``nearest``, :mod:`hdiff.pipeline.upper_report`), estimated by their mean
+        square or, with ``method.ky_estimator = median``, by the Gaussian that fits their
+        bulk (:func:`hdiff.tasks.maze2d.metrics.median_variance`)."""
+        method = self.config["method"]
+        if not self.needs_upper or not method.get("calibrated_ky", True):
             return None
         if self.upper is None:
             raise ValueError(f"{self.name} uses its upper level's calibrated K_y but none is "
                              "attached; train with hdiff-train or pass upper_run=<run id>.")
         cal = self.upper.calibration
-        if self.config["method"].get("ky_reference", "truth") != "nearest":
-            return cal
-        if cal is None or "nearest" not in cal:
-            raise ValueError("method.ky_reference=nearest, but the upper level's calibration "
-                             "has no 'nearest' entry; hdiff-train adds it to a reused upper "
-                             "level (or set method.ky_reference=truth).")
-        return cal["nearest"]
+        for key, value, default in (("ky_reference", "nearest", "truth"),
+                                    ("ky_estimator", "median", "mean_square")):
+            if method.get(key, default) != value:
+                continue
+            if cal is None or value not in cal:
+                raise ValueError(f"method.{key}={value}, but the upper level's calibration "
+                                 f"has no {value!r} entry; hdiff-train adds it to a reused "
+                                 f"upper level (or set method.{key}={default}).")
+            cal = cal[value]
+        return cal
 
     def key_variances(self, var, cal: dict[str, Any] | None) -> torch.Tensor:
         """K_y's diagonal per key: the calibrated one ``cal["key_var"]`` (broadcast), or

@@ -276,6 +276,7 @@ def test_hgpmp_without_structure_is_the_isotropic_ddpm(workdir, trained):
 @pytest.mark.parametrize(("overrides", "match"), [
     (["task.horizon=130"], "divisible"),
     (["method=hgpmp", "method.ky_scale=-1"], "ky_scale"),
+    (["method=hgpmp", "method.ky_estimator=mean"], "ky_estimator"),
     (["method=hgpmp", "method.gp.qc=-2"], "qc"),
     (["method=hgpmp", "task.key_var.waypoint_pos_var=-0.1"], "K_y"),
     (["experiment.eval.final_tasks=-2"], "experiment.eval.final_tasks"),
@@ -453,8 +454,9 @@ def test_bench_upper_level_reports_held_out_figures_as_it_trains(workdir, traine
 def test_nearest_calibration_leaves_out_the_choice_of_route(workdir, trained, tmp_path):
     """The upper level's calibration also holds ``nearest``: the error against the nearest
     demonstrated waypoint set (the window's own among them, so never above the error
-    against the window's own keys in positions); ablation=ky_nearest uses it; an upper
-    level measured before it existed gets it added when a lower level asks for it."""
+    against the window's own keys in positions); ablation=ky_nearest uses it; both hold a
+    ``median`` estimate, which ablation=ky_nearest_median picks; an upper level measured
+    before they existed gets them added when a lower level asks for one."""
     import shutil
 
     from hdiff.pipeline.upper_report import complete_calibration
@@ -473,13 +475,22 @@ def test_nearest_calibration_leaves_out_the_choice_of_route(workdir, trained, tm
         cfg = compose("eval", overrides=[f"run={out['model']}", f"runs_dir={workdir / 'runs'}"])
     planner = load_with_upper(out["model"], cfg)
     assert planner.calibration() == cal["nearest"]
+    for ablation, expect in (("ky_median", cal["median"]),
+                             ("ky_nearest_median", cal["nearest"]["median"])):
+        out = run_training(make_cfg(workdir, "method=gp_mean", f"ablation={ablation}"))
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            cfg = compose("eval", overrides=[f"run={out['model']}",
+                                             f"runs_dir={workdir / 'runs'}"])
+        assert load_with_upper(out["model"], cfg).calibration() == expect
+        np.testing.assert_array_equal(np.asarray(expect["key_var"])[[0, -1]], truth[[0, -1]])
     old = tmp_path / "planner.pt"                                   # an older upper level
     shutil.copy(model, old)
     upper = checkpoints.load(old)
-    del upper.config["calibration"]["nearest"]
+    del upper.config["calibration"]["nearest"], upper.config["calibration"]["median"]
     checkpoints.export(upper, old)
     upper = checkpoints.load(old)
     run_id = checkpoints.read(Path(trained["hgpmp"]["model"]))["upper"]["run_id"]
     complete_calibration(upper, old, make_cfg(workdir, "method=gp_mean"), run_id)
-    again = checkpoints.load(old).calibration["nearest"]
-    np.testing.assert_allclose(again["key_var"], cal["nearest"]["key_var"])
+    again = checkpoints.load(old).calibration
+    np.testing.assert_allclose(again["nearest"]["key_var"], cal["nearest"]["key_var"])
+    np.testing.assert_allclose(again["median"]["key_var"], cal["median"]["key_var"])

@@ -25,6 +25,7 @@ from hdiff.tasks.maze2d.datagen import Episode, GeneratorConfig, simulate, split
 from hdiff.tasks.maze2d.graph_keys import graph_waypoints
 from hdiff.tasks.maze2d.layouts import Maze
 from hdiff.tasks.maze2d.metrics import (
+    error_calibration,
     max_penetration,
     run_closed_loop,
     score,
@@ -285,20 +286,18 @@ class Maze2DTask(Task):
     def upper_report(self, samples: np.ndarray, items: dict[str, np.ndarray]
                      ) -> tuple[dict[str, float], dict[str, Any]]:
         """:func:`metrics.waypoint_report` on held-out windows; the calibration replaces
-        the waypoint rows of K_y by the samples' mean squared error against the true
-        waypoints, per waypoint index and dimension (start and goal keep the config's)."""
+        the waypoint rows of K_y by the samples' errors against the true waypoints, per
+        waypoint index and dimension (:func:`metrics.error_calibration`: the mean square,
+        and the median estimate under ``median``; start and goal keep the config's)."""
         ev = self.cfg.eval
-        metrics, mse = waypoint_report(self.maze, samples, items["upper_target"],
+        metrics, err = waypoint_report(self.maze, samples, items["upper_target"],
                                        items["upper_cond"], self.spec.times,
                                        float(ev.collision_tolerance))
-        key_var = self.spec.key_var().astype(np.float64)
-        key_var[1:-1] = mse
-        calibration = {"source": "mean squared error of upper-level samples against the "
-                                 "true waypoints of held-out windows",
-                       "n_windows": int(samples.shape[0]),
-                       "samples_per_window": int(samples.shape[1]),
-                       "key_var": key_var.tolist(),
-                       "perturb_std": np.sqrt(mse).tolist()}
+        calibration = error_calibration(err, self.spec.key_var(),
+                                        "errors of upper-level samples against the true "
+                                        "waypoints of held-out windows")
+        calibration.update(n_windows=int(samples.shape[0]),
+                           samples_per_window=int(samples.shape[1]))
         return metrics, calibration
 
     def neighbour_features(self, upper_cond: np.ndarray) -> np.ndarray:
@@ -312,8 +311,7 @@ class Maze2DTask(Task):
         """Each sampled waypoint set against the demonstrated set (the window's own or a
         neighbour's) whose positions are nearest to it: ``nearest_pos_error`` (mean |ŷ − y*|
         of positions) and ``nearest_truth_share`` (how often y* is the window's own); the
-        calibration: the mean squared error per waypoint and dimension, as in
-        :meth:`upper_report`."""
+        calibration from those errors, as in :meth:`upper_report`."""
         samples = np.asarray(samples, np.float64)
         cand = np.concatenate([np.asarray(items["upper_target"], np.float64)[:, None],
                                np.asarray(demos, np.float64)], axis=1)      # (B, 1 + k, n, 4)
@@ -321,16 +319,13 @@ class Maze2DTask(Task):
         best = dist.argmin(axis=-1)                                        # (B, S)
         nearest = np.take_along_axis(cand[:, None], best[:, :, None, None, None], 2)[:, :, 0]
         err = samples - nearest
-        key_var = self.spec.key_var().astype(np.float64)
-        mse = (err ** 2).mean(axis=(0, 1))
-        key_var[1:-1] = mse
         metrics = {"nearest_pos_error": float(np.linalg.norm(err[..., :2], axis=-1).mean()),
                    "nearest_truth_share": float((best == 0).mean())}
-        return metrics, {"source": "mean squared error of upper-level samples against the "
-                                   "nearest demonstrated waypoint set of the task (the window's "
-                                   f"own or one of its {demos.shape[1]} nearest training "
-                                   "windows')",
-                         "key_var": key_var.tolist(), "perturb_std": np.sqrt(mse).tolist()}
+        return metrics, error_calibration(
+            err, self.spec.key_var(),
+            "errors of upper-level samples against the nearest demonstrated waypoint set of "
+            f"the task (the window's own or one of its {demos.shape[1]} nearest training "
+            "windows')")
 
     # ---- evaluation ------------------------------------------------------------------
     def eval_conditions(self, n: int | None = None, seed: int | None = None

@@ -140,13 +140,43 @@ def _segments_in_wall(maze: Maze, sets: np.ndarray, start: np.ndarray, goal: np.
     return float((max_penetration(maze, lines, SEGMENT_SPACING) > tolerance).mean())
 
 
+#: Φ⁻¹(3/4): the median of |e| for e ~ N(0, σ²) is σ · MAD_NORMAL
+MAD_NORMAL = 0.6744897501960817
+
+
+def median_variance(err: np.ndarray) -> np.ndarray:
+    """Per key index and dimension, the variance of the Gaussian that fits the bulk of the
+    errors ``err`` (…, n, d): σ² = (median |e| / Φ⁻¹(3/4))², the median over all leading
+    axes.  For e ~ N(0, σ²) it estimates σ² as the mean square does.  A share ε < 1/2 of
+    gross errors (a waypoint on another route, or in a wall) scales it by
+    (Φ⁻¹(½ + ¼/(1 − ε)) / Φ⁻¹(¾))² (1.13 at ε = 0.05, 1.73 at 0.2) whatever their size,
+    where they add ε times their mean square to the mean square."""
+    med = np.median(np.abs(np.asarray(err, np.float64)), axis=tuple(range(err.ndim - 2)))
+    return (med / MAD_NORMAL) ** 2
+
+
+def error_calibration(err: np.ndarray, key_var: np.ndarray, source: str) -> dict:
+    """K_y's waypoint rows and the dY scale from the errors ``err`` (…, n_wp, 4) of sampled
+    waypoints: by the mean square (``key_var``, ``perturb_std``) and, under ``median``, by
+    :func:`median_variance` (``method.ky_estimator = median``); start and goal rows keep
+    the task config's ``key_var``."""
+    def rows(var: np.ndarray) -> dict:
+        full = np.asarray(key_var, np.float64).copy()
+        full[1:-1] = var
+        return {"key_var": full.tolist(), "perturb_std": np.sqrt(var).tolist()}
+
+    err = np.asarray(err, np.float64)
+    mse = (err ** 2).mean(axis=tuple(range(err.ndim - 2)))
+    return {"source": source, **rows(mse), "median": rows(median_variance(err))}
+
+
 def waypoint_report(maze: Maze, samples: np.ndarray, true: np.ndarray, cond: np.ndarray,
                     times: np.ndarray, collision_tolerance: float = COLLISION_TOLERANCE
                     ) -> tuple[dict[str, float], np.ndarray]:
     """Upper-level waypoint samples (B, S, n_wp, 4) of held-out windows against their true
     waypoints (B, n_wp, 4); ``cond`` (B, 6) = (start state, goal position), ``times`` the
-    key times [0, t_1..t_n, H-1].  Returns the metrics and the (n_wp, 4) mean squared
-    error per index and dimension (the calibration of K_y):
+    key times [0, t_1..t_n, H-1].  Returns the metrics and the errors ŷ − y (B, S, n_wp, 4)
+    (the calibration of K_y, :func:`error_calibration`):
 
     * ``pos_error_<k>`` / ``pos_error``: mean |ŷ_k - y_k| of the positions, per index and
       over all; ``vel_error``: the same for velocities (units/s);
@@ -181,4 +211,4 @@ def waypoint_report(maze: Maze, samples: np.ndarray, true: np.ndarray, cond: np.
                                                             collision_tolerance)}
     for k, (e, ell) in enumerate(zip(pos_err, line_err, strict=True)):
         out[f"pos_error_{k}"], out[f"line_error_{k}"] = float(e), float(ell)
-    return out, (err ** 2).mean(axis=(0, 1))
+    return out, err

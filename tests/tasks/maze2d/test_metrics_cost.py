@@ -3,11 +3,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from scipy.stats import norm
 
 from hdiff.tasks.maze2d.cost import collision_cost
 from hdiff.tasks.maze2d.geometry import densify, penetration, wall_distance
 from hdiff.tasks.maze2d.layouts import Maze
-from hdiff.tasks.maze2d.metrics import score, success, waypoint_report
+from hdiff.tasks.maze2d.metrics import error_calibration, score, success, waypoint_report
 
 UMAZE = Maze("umaze")
 
@@ -144,7 +145,8 @@ def test_waypoint_report_known_errors_and_straight_line():
     samples = np.repeat(true[:, None], 2, axis=1)
     samples[..., 0] += 0.4
     samples[..., 1] -= 0.3
-    metrics, mse = waypoint_report(UMAZE, samples, true, cond, times)
+    metrics, err = waypoint_report(UMAZE, samples, true, cond, times)
+    mse = (err ** 2).mean(axis=(0, 1))
     assert metrics["line_error"] == pytest.approx(0.0, abs=1e-12)
     assert metrics["pos_error_0"] == pytest.approx(0.5)
     assert metrics["pos_error"] == pytest.approx(0.5)
@@ -156,6 +158,27 @@ def test_waypoint_report_known_errors_and_straight_line():
     assert metrics["waypoint_collision_rate"] == 0.5
     assert metrics["data_waypoint_collision_rate"] == 0.0
     assert metrics["segment_collision_rate"] == 0.5
+
+
+def test_median_calibration_fits_the_bulk_and_the_mean_square_the_whole():
+    """Monte Carlo: errors N(0, σ²) per waypoint and dimension, 20 % of the sets replaced
+    by gross errors of ±2 (a waypoint on another route).  The median estimate is σ² times
+    (Φ⁻¹(½ + ¼/(1 − ε)) / Φ⁻¹(¾))² = 1.73, whatever the gross errors' size; the mean
+    square is σ² (1 − ε) + ε · 4; with no contamination both match σ²."""
+    rng = np.random.default_rng(0)
+    sigma = np.array([[0.1, 0.1, 0.5, 0.5], [0.2, 0.2, 1.0, 1.0]])       # (n_wp, 4)
+    err = rng.normal(size=(20000, 4, 2, 4)) * sigma
+    clean = error_calibration(err, np.ones((4, 4)), "clean")
+    np.testing.assert_allclose(clean["key_var"][1:-1], sigma ** 2, rtol=0.03)
+    np.testing.assert_allclose(clean["median"]["key_var"][1:-1], sigma ** 2, rtol=0.05)
+    np.testing.assert_allclose(clean["median"]["perturb_std"], sigma, rtol=0.03)
+    gross = rng.random(20000) < 0.2
+    err[gross] = rng.choice([-2.0, 2.0], size=err[gross].shape)
+    cal = error_calibration(err, np.ones((4, 4)), "contaminated")
+    np.testing.assert_allclose(cal["key_var"][1:-1], 0.8 * sigma ** 2 + 0.2 * 4, rtol=0.05)
+    factor = (norm.ppf(0.5 + 0.25 / 0.8) / norm.ppf(0.75)) ** 2
+    np.testing.assert_allclose(cal["median"]["key_var"][1:-1], factor * sigma ** 2, rtol=0.05)
+    assert cal["key_var"][0] == [1.0] * 4 == cal["median"]["key_var"][-1]   # start, goal
 
 
 def test_a_segment_through_the_wall_between_free_waypoints_is_counted():
