@@ -317,7 +317,7 @@ def ensure_upper(cfg: DictConfig, task, dataset, stats: dict) -> tuple[dict, Upp
         if not isinstance(upper, UpperPlanner):
             raise ValueError(f"upper_run={cfg.upper_run} is a {upper.name} model, not an "
                              "upper level; pass the run id of an upper-level run.")
-        _nearest(upper, path, cfg, str(cfg.upper_run))
+        _complete_calibration(upper, path, cfg, str(cfg.upper_run))
         return {"run_id": str(cfg.upper_run), "model": str(path)}, upper
     L.seed_everything(int(cfg.seed), verbose=False)
     upper = UpperPlanner(upper_config(cfg, stats))
@@ -325,11 +325,11 @@ def ensure_upper(cfg: DictConfig, task, dataset, stats: dict) -> tuple[dict, Upp
     if ref.get("module") is not None:   # a DDP rank > 0
         return ref, ref["module"]
     upper = checkpoints.load(Path(ref["model"]), expect_task=cfg.task.name)
-    _nearest(upper, Path(ref["model"]), cfg, ref["run_id"])
+    _complete_calibration(upper, Path(ref["model"]), cfg, ref["run_id"])
     return ref, upper
 
 
-def _nearest(upper, model: Path, cfg: DictConfig, run_id: str) -> None:
+def _complete_calibration(upper, model: Path, cfg: DictConfig, run_id: str) -> None:
     """A lower level with ``method.ky_reference=nearest`` or ``method.ky_estimator=median``
     needs that calibration."""
     method = cfg.method
