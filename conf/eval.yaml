@@ -9,6 +9,8 @@ run: ???
 n_tasks: 100
 seed: 0
 closed_loop: true
+task_seed: null             # null: the task's fixed test tasks (eval.seed); another seed: validation
+                            # tasks from a held-out stream of that seed, to choose settings on
 upper_run: null             # KeyCond/hgpmp: evaluate with this upper level instead
 expect_task: null           # e.g. maze2d_umaze: refuse a checkpoint of another task
 tracking_uri: null

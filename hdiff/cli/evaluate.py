@@ -1,4 +1,5 @@
-"""``hdiff-eval run=<MLflow run id | planner.pt> n_tasks=100 [upper_run=<id | planner.pt>]``.
+"""``hdiff-eval run=<MLflow run id | planner.pt> n_tasks=100 [upper_run=<id | planner.pt>]
+[task_seed=S]``.
 
 On a training run without a finished final evaluation this makes it (``hdiff.eval_kind =
 final``, named by the training run's ``hdiff.eval_run``); on one that has it, a
@@ -7,7 +8,9 @@ re-evaluation (``hdiff.eval_kind = reeval``, run name ``<task>/<method>/reeval
 tables as they were. With ``upper_run`` a KeyCond/hgpmp lower level is evaluated with
 another upper level: the evaluation is then a run of its own (tags ``hdiff.lower_run``,
 ``hdiff.upper_run``, ``hdiff.eval_kind = upper_pair``), never the training run's final
-evaluation.
+evaluation. ``task_seed=S`` plans validation tasks from a held-out stream of seed ``S``
+instead of the fixed test tasks (a re-evaluation: choose settings there, report on the
+test tasks).
 """
 
 from __future__ import annotations

@@ -18,10 +18,16 @@ An evaluation is its own MLflow run holding ``eval/*`` metrics and the artifacts
 * ``upper_pair``: hdiff-eval with ``upper_run=``, a run of its own (``hdiff.lower_run``,
   ``hdiff.upper_run``). Run name ``<task>/<method>/upper_pair upper_run=<id> <settings>``.
 
+hdiff-eval's ``task_seed=S`` plans validation tasks instead of the fixed test tasks: the
+same recipe on a held-out stream of seed ``S`` (:func:`validation_seed`), always a
+re-evaluation (or an upper pair), so that settings are chosen on tasks the tables never
+read. Run name ``<task>/<method>/reeval task_seed=S <settings>``.
+
 Every evaluation records its sampler settings as tags (``hdiff.sample_steps``,
 ``hdiff.upper_steps``, ``hdiff.eta``, ``hdiff.start_step``, ``hdiff.upper_eta``,
-``hdiff.select_n``; ``hdiff.eval_settings`` sums them up, e.g. ``sample_steps=4
-upper_steps=4`` or ``full chain``) and its task count (``hdiff.n_tasks``).
+``hdiff.select_n``, ``hdiff.task_seed``: ``test`` for the fixed tasks;
+``hdiff.eval_settings`` sums them up, e.g. ``sample_steps=4 upper_steps=4`` or ``full
+chain``) and its task count (``hdiff.n_tasks``).
 """
 
 from __future__ import annotations
@@ -60,12 +66,13 @@ UPPER_PAIR = "upper_pair"
 #: an evaluation with ``planner.select_n`` of a training run (its own table row)
 SELECTION = "selection"
 
-#: conf/planner/ancestral.yaml's sampler settings (``select_n``: off where a config has none)
+#: conf/planner/ancestral.yaml's sampler settings (``select_n``: off where a config has none),
+#: and hdiff-eval's ``task_seed`` (unset: the task's ``eval.seed``, the fixed test tasks)
 SAMPLER_DEFAULTS = {"sample_steps": None, "upper_steps": None, "eta": 0.0,
-                    "start_step": None, "upper_eta": 1.0, "select_n": None}
-#: how an unset (``None``) sampler setting reads in its tag
+                    "start_step": None, "upper_eta": 1.0, "select_n": None, "task_seed": None}
+#: how an unset (``None``) setting reads in its tag
 UNSET_TAGS = {"sample_steps": "full", "upper_steps": "full", "start_step": "full",
-              "select_n": "off"}
+              "select_n": "off", "task_seed": "test"}
 #: the training run's tags every evaluation of it copies (a final one also the sweep's)
 INHERITED = {f"{TAG}seed", f"{TAG}scale", f"{TAG}upper_run", f"{TAG}ablation"}
 
@@ -135,9 +142,31 @@ def selection_tag(select_n) -> str:
 
 
 def sampler_settings(cfg: DictConfig) -> dict[str, Any]:
-    """The evaluation's sampler settings: ``cfg.planner`` over :data:`SAMPLER_DEFAULTS`."""
+    """The evaluation's settings: ``cfg.planner`` over :data:`SAMPLER_DEFAULTS`, and
+    ``cfg.task_seed`` (hdiff-eval's; hdiff-train has none)."""
     given = cfg.get("planner") or {}
-    return {key: given.get(key, default) for key, default in SAMPLER_DEFAULTS.items()}
+    settings = {key: given.get(key, default) for key, default in SAMPLER_DEFAULTS.items()}
+    settings["task_seed"] = cfg.get("task_seed")
+    return settings
+
+
+def validation_seed(planner, task_seed) -> int | None:
+    """``task_seed`` as the seed of a validation task set, or ``None`` for the fixed test
+    tasks (unset, or the task's own ``eval.seed``).  A validation set is a held-out stream
+    like the test set's, drawn with another seed: settings are chosen on it, so that the
+    test tasks stay unseen.  The training data's stream seed is refused (its windows would
+    be the tasks)."""
+    if task_seed is None:
+        return None
+    seed, cfg = int(task_seed), planner.task.cfg
+    if seed == int(cfg.eval.seed):
+        return None
+    data_seed = cfg.get("dataset", {}).get("seed")
+    if data_seed is not None and seed == int(data_seed):
+        raise ValueError(f"task_seed={seed} is the seed of {cfg.name}'s training data "
+                         "(task.dataset.seed): its tasks would be training windows. Pick "
+                         f"another held-out seed, e.g. task_seed={int(cfg.eval.seed) + 2000}.")
+    return seed
 
 
 def settings_label(settings: dict[str, Any]) -> str:
@@ -205,7 +234,8 @@ def _plan_and_score(planner, cfg: DictConfig, n_tasks: int, settings: dict[str, 
     """Plan the task's first ``n_tasks`` evaluation tasks with ``settings``; the plans and
     their metrics."""
     task = planner.task
-    conditions = task.eval_conditions(n_tasks, int(task.cfg.eval.seed))
+    seed = settings["task_seed"]
+    conditions = task.eval_conditions(n_tasks, int(task.cfg.eval.seed if seed is None else seed))
     steps, upper_steps = settings["sample_steps"], settings["upper_steps"]
     result = plan_tasks(planner, conditions, seed=int(cfg.seed), return_chain=True,
                         sample_steps=None if steps is None else int(steps),
@@ -224,7 +254,14 @@ def evaluate_and_log(planner, cfg: DictConfig, train_run_id: str | None, n_tasks
     or a re-evaluation), or a run of its own in ``cfg.mlflow_experiment``; ``tags`` are
     added to the run's."""
     settings = sampler_settings(cfg)
-    if settings["select_n"] is not None and train_run_id is not None and kind != UPPER_PAIR:
+    settings["task_seed"] = validation_seed(planner, settings["task_seed"])
+    if settings["task_seed"] is not None and kind in (FINAL, SELECTION):
+        raise ValueError(f"task_seed={settings['task_seed']} plans validation tasks, which are "
+                         "never a run's final or selection evaluation: evaluate the run on "
+                         "its fixed test tasks first (hdiff-eval without task_seed), then "
+                         "re-evaluate it with task_seed.")
+    if (settings["select_n"] is not None and train_run_id is not None and kind != UPPER_PAIR
+            and settings["task_seed"] is None):
         kind = SELECTION
     if planner.task.n_stages > 1:
         how = (f"{n_tasks} episodes per task, {planner.task.n_stages} stages each planned from "

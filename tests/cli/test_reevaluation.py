@@ -139,3 +139,38 @@ def test_names_and_inherited_tags_by_kind():
             for kind in ("final", "reeval", "upper_pair")] == [
         "maze2d_umaze/hgpmp/eval", "maze2d_umaze/hgpmp/reeval full chain",
         "maze2d_umaze/hgpmp/upper_pair upper_run=u full chain"]
+
+
+def test_validation_tasks_are_a_reevaluation_on_another_held_out_stream(reevaluated):
+    """``task_seed``: the same planner on another held-out stream's tasks, a re-evaluation
+    named and tagged by the seed; never a final evaluation; the training data's seed is
+    refused."""
+    import numpy as np
+
+    mlc, root, train_id = reevaluated["mlc"], reevaluated["root"], reevaluated["train"]
+    model = root / "runs" / train_id / "planner.pt"
+    out = cli("hdiff-eval", f"run={train_id}", "experiment=smoke", "n_tasks=2", "task_seed=3000",
+              "closed_loop=false", *common(root))
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    exp = mlc.get_experiment_by_name("hdiff").experiment_id
+    (val,) = mlc.search_runs([exp], filter_string="tags.`hdiff.task_seed` = '3000'")
+    assert val.info.run_name == "maze2d_umaze/diffuser/reeval task_seed=3000"
+    assert (val.data.tags["hdiff.eval_kind"], val.data.tags["hdiff.reeval_of"]) == (
+        "reeval", train_id)
+    assert mlc.get_run(train_id).data.tags["hdiff.eval_run"] == reevaluated["final"]
+    assert reevaluated["reeval"].data.tags["hdiff.task_seed"] == "test"
+
+    def starts(run_id):
+        with np.load(root / "runs" / run_id / "plans.npz") as plans:
+            return plans["starts"][:2]
+    assert not np.allclose(starts(val.info.run_id), starts(reevaluated["final"]))
+
+    refused = cli("hdiff-eval", f"run={model}", "experiment=smoke", "n_tasks=2",
+                  "task_seed=3000", "closed_loop=false", *common(root))
+    assert refused.returncode != 0
+    assert "never a run's final or selection evaluation" in refused.stdout + refused.stderr
+    data_seed = cli("hdiff-eval", f"run={train_id}", "experiment=smoke", "n_tasks=2",
+                    "task_seed=0", "closed_loop=false", *common(root))
+    assert data_seed.returncode != 0
+    assert "task_seed=0 is the seed of maze2d_umaze's training data" in (
+        data_seed.stdout + data_seed.stderr)
