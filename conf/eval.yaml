@@ -18,3 +18,4 @@ data_dir: data              # accepted like hdiff-train's (evaluation tasks need
 mlflow_experiment: hdiff
 runs_dir: runs
 device: auto
+threads: null               # torch CPU threads; null: cores // (live hdiff jobs), as hdiff-train's
