@@ -18,5 +18,5 @@ hydra:
     params:
       task: maze2d_umaze
       method: hgpmp
-      ablation: none,fixed_ky,mahalanobis_only,eps_prediction,ky_x0.1,ky_x10,no_perturb,upper_keys,waypoints_4,waypoints_16,const_accel,qc_x0.1,qc_x10,isotropic_noise,no_key_features
+      ablation: none,ky_window_mean_square,ky_median,ky_nearest,fixed_ky,mahalanobis_only,eps_prediction,ky_x0.1,ky_x10,no_perturb,upper_keys,waypoints_4,waypoints_16,const_accel,qc_x0.1,qc_x10,isotropic_noise,no_key_features
       seed: 0,1,2

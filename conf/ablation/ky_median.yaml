@@ -1,8 +1,8 @@
 # @package _global_
-# K_y and dY from the upper level's errors against the windows' true keys, estimated by the
-# Gaussian that fits their bulk, (median |e| / 0.674)^2, not by their mean square: a waypoint
-# on another route than the window's widens K_y for every plan under the mean square only
-# (hdiff/tasks/maze2d/metrics.py median_variance, docs/maze2d.md)
+# K_y and dY from the Gaussian that fits the bulk of the upper level's errors against the
+# windows' own true keys, not against the nearest demonstrated key set (the default): on
+# large the choice among routes is no longer a few outliers (docs/maze2d.md)
 ablation_name: ky_median
 method:
+  ky_reference: truth
   ky_estimator: median

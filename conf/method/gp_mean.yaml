@@ -5,8 +5,8 @@ prediction: x0         # unused (no network); kept so the config validates like 
 inpaint: false
 structured_noise: true
 calibrated_ky: true    # K_y = the upper level's measured errors (false: conf/task key_var)
-ky_reference: truth    # K_y against the windows' true keys; nearest: against the nearest demonstrated key set (docs/maze2d.md)
-ky_estimator: mean_square   # K_y from the errors' mean square; median: the Gaussian fitting their bulk (docs/maze2d.md)
+ky_reference: nearest  # K_y against the nearest demonstrated key set; truth: the window's own keys (docs/maze2d.md; KUKA: truth)
+ky_estimator: median   # the Gaussian fitting the errors' bulk, (median|e|/0.674)^2; mean_square (KUKA) (docs/maze2d.md)
 ky_scale: 1.0
 gp:
   model: constant_velocity

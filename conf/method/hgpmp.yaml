@@ -7,8 +7,8 @@ perturb: true          # (dC, dY) perturbation of the training keys (Alg. 2); up
 key_cond: true         # ablation: false drops the key features from the denoiser
 structured_noise: true # ablation: false corrupts with N(0, I) (conditioning only)
 calibrated_ky: true    # K_y and dY from the upper level's measured errors (false: conf/task values)
-ky_reference: truth    # K_y against the windows' true keys; nearest: against the nearest demonstrated key set (docs/maze2d.md)
-ky_estimator: mean_square   # K_y from the errors' mean square; median: the Gaussian fitting their bulk (docs/maze2d.md)
+ky_reference: nearest  # K_y against the nearest demonstrated key set; truth: the window's own keys (docs/maze2d.md; KUKA: truth)
+ky_estimator: median   # the Gaussian fitting the errors' bulk, (median|e|/0.674)^2; mean_square (KUKA) (docs/maze2d.md)
 mse_weight: 1.0        # adds lambda * MSE(x0_hat, x0) to eq. (16); 0: eq. (16) alone (ablation: mahalanobis_only)
 ky_scale: 1.0          # multiplies the task's key-state variances K_y
 gp:

@@ -454,9 +454,10 @@ def test_bench_upper_level_reports_held_out_figures_as_it_trains(workdir, traine
 def test_nearest_calibration_leaves_out_the_choice_of_route(workdir, trained, tmp_path):
     """The upper level's calibration also holds ``nearest``: the error against the nearest
     demonstrated waypoint set (the window's own among them, so never above the error
-    against the window's own keys in positions); ablation=ky_nearest uses it; both hold a
-    ``median`` estimate, which ablation=ky_nearest_median picks; an upper level measured
-    before they existed gets them added when a lower level asks for one."""
+    against the window's own keys in positions); ablation=ky_nearest uses its mean square;
+    both hold a ``median`` estimate: the default takes the nearest one, ablation=ky_median
+    the window's; an upper level measured before they existed gets them added when a lower
+    level asks for one."""
     import shutil
 
     from hdiff.pipeline.upper_report import complete_calibration
@@ -475,8 +476,8 @@ def test_nearest_calibration_leaves_out_the_choice_of_route(workdir, trained, tm
         cfg = compose("eval", overrides=[f"run={out['model']}", f"runs_dir={workdir / 'runs'}"])
     planner = load_with_upper(out["model"], cfg)
     assert planner.calibration() == cal["nearest"]
-    for ablation, expect in (("ky_median", cal["median"]),
-                             ("ky_nearest_median", cal["nearest"]["median"])):
+    for ablation, expect in (("ky_median", cal["median"]), ("none", cal["nearest"]["median"]),
+                             ("ky_window_mean_square", cal)):
         out = run_training(make_cfg(workdir, "method=gp_mean", f"ablation={ablation}"))
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
             cfg = compose("eval", overrides=[f"run={out['model']}",

@@ -1,0 +1,6 @@
+# @package method
+# gp_mean's settings on KUKA (merged over conf/method/gp_mean.yaml when task=kuka_tower).
+# KUKA has no neighbour search over its demonstrations (Task.neighbour_features): K_y from
+# the mean square of the upper level's errors against each window's own keys.
+ky_reference: truth
+ky_estimator: mean_square
