@@ -39,9 +39,10 @@ def validate(cfg: DictConfig) -> None:
         raise ValueError(f"method.ky_estimator must be 'mean_square' or 'median', got "
                          f"{method.ky_estimator!r}.")
     perturb = method.get("perturb", True)
-    if not (isinstance(perturb, bool) or perturb == "upper"):
-        raise ValueError(f"method.perturb must be true (Alg. 2's dC, dY), false or 'upper' "
-                         f"(the upper level's own samples), got {perturb!r}.")
+    if not (isinstance(perturb, bool) or perturb in ("upper", "errors")):
+        raise ValueError(f"method.perturb must be true (Alg. 2's dC, dY), false, 'upper' "
+                         f"(the upper level's own samples) or 'errors' (dY resampled from its "
+                         f"measured error sets), got {perturb!r}.")
     gp = method.get("gp")
     if gp is not None:
         if gp.qc != "auto" and not all(float(q) > 0 for q in _as_list(gp.qc)):

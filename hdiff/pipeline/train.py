@@ -330,12 +330,13 @@ def ensure_upper(cfg: DictConfig, task, dataset, stats: dict) -> tuple[dict, Upp
 
 
 def _complete_calibration(upper, model: Path, cfg: DictConfig, run_id: str) -> None:
-    """A lower level with ``method.ky_reference=nearest`` or ``method.ky_estimator=median``
-    needs that calibration."""
+    """A lower level with ``method.ky_reference=nearest``, ``method.ky_estimator=median``
+    or ``method.perturb=errors`` needs that calibration."""
     method = cfg.method
     if method.get("calibrated_ky", True) and (
             method.get("ky_reference", "truth") == "nearest"
-            or method.get("ky_estimator", "mean_square") == "median"):
+            or method.get("ky_estimator", "mean_square") == "median"
+            or method.get("perturb", True) == "errors"):
         complete_calibration(upper, model, cfg, run_id)
 
 

@@ -93,24 +93,26 @@ def report_upper(upper, cfg: DictConfig, mlc, run_id: str) -> None:
 
 
 def complete_calibration(upper, model: Path, cfg: DictConfig, run_id: str) -> None:
-    """Add the ``nearest`` and ``median`` calibrations to a trained upper level measured
-    before they existed: measure them on the same held-out windows, keep them in ``upper``,
-    and rewrite its model file (the same weights) and ``calibration.json`` in its run."""
+    """Add the ``nearest`` and ``median`` calibrations and the ``errors`` sets to a trained
+    upper level measured before they existed: measure them on the same held-out windows,
+    keep them in ``upper``, and rewrite its model file (the same weights) and
+    ``calibration.json`` in its run."""
     cal = upper.config.get("calibration")
-    if cal is None or ("nearest" in cal and "median" in cal["nearest"]):
+    if cal is None or ("nearest" in cal and "median" in cal["nearest"]
+                       and "errors" in cal["nearest"]):
         return
     from hdiff.planners import checkpoints
     from hdiff.tracking import client, resolve_tracking_uri
 
     rep = cfg.experiment.upper.get("report", {})
     n_windows, per_window = int(rep.get("n_windows", 1000)), int(rep.get("samples_per_window", 4))
-    print(f"[hdiff] adding the nearest-key and median calibrations to upper run {run_id} "
-          f"({n_windows} held-out windows) ...", flush=True)
+    print(f"[hdiff] adding the nearest-key, median and error-set calibrations to upper run "
+          f"{run_id} ({n_windows} held-out windows) ...", flush=True)
     _, fresh = assess_upper(upper.eval(), Path(cfg.data_dir), n_windows, per_window,
                             int(cfg.seed))
     if fresh is None or "nearest" not in fresh:
         return
-    cal["median"], cal["nearest"] = fresh["median"], fresh["nearest"]
+    cal.update({key: fresh[key] for key in ("median", "nearest", "errors")})
     checkpoints.export(upper, Path(model))
     mlc = client(resolve_tracking_uri(cfg.tracking_uri))
     with tempfile.TemporaryDirectory() as tmp:

@@ -200,6 +200,21 @@ class LowerPlanner(DiffusionModule):
             cal = cal[value]
         return cal
 
+    def error_sets(self) -> np.ndarray:
+        """``method.perturb = errors``: the attached upper level's measured waypoint error
+        sets (S, n_wp, 4) against the same reference as K_y (``method.ky_reference``)."""
+        if self.upper is None or self.upper.calibration is None:
+            raise ValueError(f"method.perturb=errors draws dY from the upper level's measured "
+                             f"errors, but {self.name} has no calibrated upper level attached; "
+                             "train with hdiff-train (or set method.perturb=true).")
+        cal = self.upper.calibration
+        if self.config["method"].get("ky_reference", "truth") == "nearest":
+            cal = cal.get("nearest") or {}
+        if cal.get("errors") is None:
+            raise ValueError("method.perturb=errors, but the upper level's calibration keeps "
+                             "no error sets; hdiff-train adds them to a reused upper level.")
+        return np.asarray(cal["errors"], np.float32)
+
     def key_variances(self, var, cal: dict[str, Any] | None) -> torch.Tensor:
         """K_y's diagonal per key: the calibrated one ``cal["key_var"]`` (broadcast), or
         ``var`` as given when ``cal`` is None."""
@@ -216,6 +231,8 @@ class LowerPlanner(DiffusionModule):
             perturb = self.config["method"].get("perturb", True)
             if perturb == "upper":
                 batch = self.task.with_upper_keys(batch, self._upper_keys(batch["upper_cond"]))
+            elif perturb == "errors":
+                batch = self.task.with_error_keys(batch, self._perturb_gen, self.error_sets())
             elif perturb:
                 batch = self.task.perturb_keys(batch, self._perturb_gen, cal)
         traj, mask, values = self._with_extra(batch["traj"], batch["upper_target"],

@@ -94,6 +94,13 @@ class Task(ABC):
         raise ValueError(f"method.perturb=upper is not available on task {self.name}; use "
                          "method.perturb=true (Alg. 2's dC, dY)")
 
+    def with_error_keys(self, batch: dict[str, torch.Tensor], generator: torch.Generator,
+                        errors: np.ndarray) -> dict[str, torch.Tensor]:
+        """The batch with dY drawn from the upper level's measured error sets ``errors``
+        (S, *key shape): ``method.perturb = errors``.  Default: none."""
+        raise ValueError(f"method.perturb=errors is not available on task {self.name} (its "
+                         "calibration keeps no error sets); use method.perturb=true")
+
     @abstractmethod
     def perturb_keys(self, batch: dict[str, torch.Tensor], generator: torch.Generator,
                      calibration: dict[str, Any] | None = None) -> dict[str, torch.Tensor]:

@@ -418,6 +418,26 @@ def test_lower_level_can_train_on_the_upper_levels_own_samples(workdir, trained)
         run_training(make_cfg(workdir, "method=hgpmp", "method.perturb=gauss"))
 
 
+def test_lower_level_can_train_on_the_upper_levels_measured_error_sets(workdir, trained):
+    """ablation=error_keys (method.perturb=errors): dY resampled from the error sets the
+    upper level's calibration keeps against K_y's reference (the nearest demonstrated
+    keys by default); the run trains and is its own run; KUKA-like tasks refuse it."""
+    from hdiff.planners import checkpoints
+    from hdiff.tasks.base import Task
+
+    out = run_training(make_cfg(workdir, "method=hgpmp", "ablation=error_keys"))
+    assert out["train_run_id"] != trained["hgpmp"]["train_run_id"]
+    model = checkpoints.load(Path(out["model"]))
+    assert model.config["method"]["perturb"] == "errors"
+    upper = checkpoints.load(Path(checkpoints.read(Path(out["model"]))["upper"]["model"]))
+    checkpoints.attach_upper(model, upper)
+    np.testing.assert_array_equal(model.error_sets(),
+                                  np.asarray(upper.calibration["nearest"]["errors"], np.float32))
+    assert model.error_sets().shape[1:] == (8, 4)
+    with pytest.raises(ValueError, match="method.perturb=errors is not available"):
+        Task.with_error_keys(model.task, {}, torch.Generator(), model.error_sets())
+
+
 def test_data_row_plans_each_tasks_own_held_out_window(workdir, trained):
     """method=data: nothing trains; its plans are the evaluation tasks' reference windows,
     scored by the same rule (the ceiling row)."""

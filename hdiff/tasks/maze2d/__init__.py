@@ -259,28 +259,52 @@ class Maze2DTask(Task):
         ``perturb.pos_std`` / ``perturb.vel_std``.
         """
         p = self.cfg.perturb
-        times, values = batch["key_times"], batch["key_values"]
-        b, n = times.shape
-        m = n - 2
-        jit = int(p.time_jitter)
-        k = torch.arange(1, m + 1, device=times.device)
-        t = times[:, 1:-1] + torch.randint(-jit, jit + 1, (b, m), generator=generator,
-                                           device=times.device, dtype=times.dtype)
-        t = t.clamp(1, self.horizon - 2)
-        t = torch.cummax(t - k, dim=1).values + k
-        t = torch.minimum(t, self.horizon - 2 - (m - k))
-        noise = torch.randn((b, m, 4), generator=generator, device=values.device,
-                            dtype=values.dtype)
+        values = batch["key_values"]
+        out = self._jitter_key_times(batch, generator)
+        noise = torch.randn((values.shape[0], values.shape[1] - 2, 4), generator=generator,
+                            device=values.device, dtype=values.dtype)
         if calibration is not None:
             scale = torch.as_tensor(calibration["perturb_std"], dtype=values.dtype,
                                     device=values.device)
         else:
             scale = torch.tensor([p.pos_std] * 2 + [p.vel_std] * 2, dtype=values.dtype,
                                  device=values.device)
-        out = dict(batch)
-        out["key_times"] = torch.cat([times[:, :1], t, times[:, -1:]], dim=1)
         out["key_values"] = values.clone()
         out["key_values"][:, 1:-1] += noise * scale
+        return out
+
+    def with_error_keys(self, batch: dict[str, torch.Tensor], generator: torch.Generator,
+                        errors: np.ndarray) -> dict[str, torch.Tensor]:
+        """``method.perturb = errors``: dC as in :meth:`perturb_keys`; dY one whole measured
+        error set of the upper level (``errors`` (S, n_wp, 4), drawn uniformly per window),
+        so the lower level trains on waypoints that are off as the upper level's are: most
+        near, a few a wall away, jointly across the waypoints of a set."""
+        values = batch["key_values"]
+        sets = torch.as_tensor(np.asarray(errors), dtype=values.dtype, device=values.device)
+        if sets.shape[1:] != values[:, 1:-1].shape[1:]:
+            raise ValueError(f"the upper level's error sets have shape {tuple(sets.shape)}, "
+                             f"expected (S, {values.shape[1] - 2}, {values.shape[2]})")
+        pick = torch.randint(len(sets), (values.shape[0],), generator=generator)
+        out = self._jitter_key_times(batch, generator)
+        out["key_values"] = values.clone()
+        out["key_values"][:, 1:-1] += sets[pick.to(values.device)]
+        return out
+
+    def _jitter_key_times(self, batch: dict[str, torch.Tensor], generator: torch.Generator
+                          ) -> dict[str, torch.Tensor]:
+        """The batch with Alg. 2's dC on the waypoint times (:meth:`perturb_keys`)."""
+        times = batch["key_times"]
+        b, n = times.shape
+        m = n - 2
+        jit = int(self.cfg.perturb.time_jitter)
+        k = torch.arange(1, m + 1, device=times.device)
+        t = times[:, 1:-1] + torch.randint(-jit, jit + 1, (b, m), generator=generator,
+                                           device=times.device, dtype=times.dtype)
+        t = t.clamp(1, self.horizon - 2)
+        t = torch.cummax(t - k, dim=1).values + k
+        t = torch.minimum(t, self.horizon - 2 - (m - k))
+        out = dict(batch)
+        out["key_times"] = torch.cat([times[:, :1], t, times[:, -1:]], dim=1)
         return out
 
     def upper_report(self, samples: np.ndarray, items: dict[str, np.ndarray]

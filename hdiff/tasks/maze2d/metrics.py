@@ -155,11 +155,17 @@ def median_variance(err: np.ndarray) -> np.ndarray:
     return (med / MAD_NORMAL) ** 2
 
 
+#: whole waypoint error sets a calibration keeps for ``method.perturb = errors``
+ERROR_SETS = 512
+
+
 def error_calibration(err: np.ndarray, key_var: np.ndarray, source: str) -> dict:
     """K_y's waypoint rows and the dY scale from the errors ``err`` (…, n_wp, 4) of sampled
     waypoints: by the mean square (``key_var``, ``perturb_std``) and, under ``median``, by
     :func:`median_variance` (``method.ky_estimator = median``); start and goal rows keep
-    the task config's ``key_var``."""
+    the task config's ``key_var``.  ``errors``: :data:`ERROR_SETS` of the whole error sets
+    (n_wp, 4), evenly spaced over the samples, that ``method.perturb = errors`` resamples
+    as dY."""
     def rows(var: np.ndarray) -> dict:
         full = np.asarray(key_var, np.float64).copy()
         full[1:-1] = var
@@ -167,7 +173,10 @@ def error_calibration(err: np.ndarray, key_var: np.ndarray, source: str) -> dict
 
     err = np.asarray(err, np.float64)
     mse = (err ** 2).mean(axis=tuple(range(err.ndim - 2)))
-    return {"source": source, **rows(mse), "median": rows(median_variance(err))}
+    sets = err.reshape(-1, *err.shape[-2:])
+    keep = np.unique(np.linspace(0, len(sets) - 1, min(ERROR_SETS, len(sets))).round().astype(int))
+    return {"source": source, **rows(mse), "median": rows(median_variance(err)),
+            "errors": sets[keep].astype(np.float32).tolist()}
 
 
 def waypoint_report(maze: Maze, samples: np.ndarray, true: np.ndarray, cond: np.ndarray,

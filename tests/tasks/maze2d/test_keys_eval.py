@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from hdiff.tasks.maze2d.windows import KeySpec, key_times
@@ -49,6 +50,28 @@ def test_perturbation_is_deterministic_bounded_and_ordered():
     assert abs(dy[..., :2].std().item() - 0.05) < 0.01
     assert abs(dy[..., 2:].std().item() - 0.2) < 0.04
     torch.testing.assert_close(out1["traj"], batch["traj"])
+
+
+def test_error_keys_add_one_whole_measured_error_set_per_window():
+    """``method.perturb = errors``: every window's waypoints move by one of the given
+    error sets exactly (all of its waypoints together), each set about equally often;
+    start, goal and the trajectory stay; the times get Alg. 2's dC."""
+    task = make_task(**{"perturb.time_jitter": 3})
+    items = [task.spec.window_item(hand_window() + i) for i in range(3000)]
+    batch = {k: torch.from_numpy(np.stack([it[k] for it in items])) for k in items[0]}
+    sets = np.stack([np.full((8, 4), v, np.float32) for v in (0.0, 0.5, -2.0)])
+    sets[1, 3] = 7.0                                   # a set that differs by waypoint
+    out = task.with_error_keys(batch, torch.Generator().manual_seed(0), sets)
+    dy = (out["key_values"][:, 1:-1] - batch["key_values"][:, 1:-1]).numpy()
+    match = np.abs(dy[:, None] - sets[None]).max(axis=(2, 3)) < 1e-4     # (B, 3)
+    assert (match.sum(axis=1) == 1).all()
+    np.testing.assert_allclose(match.mean(axis=0), 1 / 3, atol=0.04)
+    torch.testing.assert_close(out["key_values"][:, [0, -1]], batch["key_values"][:, [0, -1]])
+    torch.testing.assert_close(out["traj"], batch["traj"])
+    t = out["key_times"]
+    assert (t.diff(dim=1) > 0).all() and 0 < (t - batch["key_times"]).abs().max() <= 3
+    with pytest.raises(ValueError, match=r"expected \(S, 8, 4\)"):
+        task.with_error_keys(batch, torch.Generator(), sets[:, :4])
 
 
 def test_eval_conditions_and_keys_from_upper():

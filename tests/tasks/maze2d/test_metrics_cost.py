@@ -179,6 +179,11 @@ def test_median_calibration_fits_the_bulk_and_the_mean_square_the_whole():
     factor = (norm.ppf(0.5 + 0.25 / 0.8) / norm.ppf(0.75)) ** 2
     np.testing.assert_allclose(cal["median"]["key_var"][1:-1], factor * sigma ** 2, rtol=0.05)
     assert cal["key_var"][0] == [1.0] * 4 == cal["median"]["key_var"][-1]   # start, goal
+    sets = np.asarray(cal["errors"])                      # whole sets, evenly spaced
+    assert sets.shape == (512, 2, 4)
+    flat = err.reshape(-1, 2, 4).astype(np.float32)
+    np.testing.assert_array_equal(sets[[0, -1]], flat[[0, -1]])
+    assert 0.1 < (np.abs(sets) == 2.0).all(axis=(1, 2)).mean() < 0.3   # the gross share kept
 
 
 def test_a_segment_through_the_wall_between_free_waypoints_is_counted():
