@@ -108,11 +108,11 @@ def test_calibrated_key_variances_replace_the_configured_ones(setup):
     setup["upper"].config["calibration"] = {"key_var": cal_var.tolist(),
                                             "perturb_std": np.sqrt(cal_var[1:-1]).tolist()}
     try:
-        p = planner(setup, "gp_mean")
+        p = planner(setup, "gp_mean", "ablation=ky_window_mean_square")   # the top-level entry
         got = p.plan(cond, keys, None)["traj"].numpy()
         np.testing.assert_allclose(got, dense_xi(task, setup["stats"], keys, cal_var),
                                    atol=2e-5)
-        fixed = planner(setup, "gp_mean", "method.calibrated_ky=false").plan(cond, keys, None)
+        fixed = planner(setup, "gp_mean", "ablation=fixed_ky").plan(cond, keys, None)
         assert np.abs(fixed["traj"].numpy() - got).max() > 1e-3   # K_y matters here
         var = p.key_variances(torch.as_tensor(keys["key_var"]), p.calibration())
         assert torch.equal(var[0], torch.as_tensor(cal_var))
