@@ -202,7 +202,11 @@ class LowerPlanner(DiffusionModule):
 
     def error_sets(self) -> np.ndarray:
         """``method.perturb = errors``: the attached upper level's measured waypoint error
-        sets (S, n_wp, 4) against the same reference as K_y (``method.ky_reference``)."""
+        sets (S, n_wp, 4) against the same reference as K_y (``method.ky_reference``),
+        converted once per attached upper level (it is read every training step)."""
+        cached = getattr(self, "_error_sets", None)
+        if cached is not None and cached[0] is self.upper:
+            return cached[1]
         if self.upper is None or self.upper.calibration is None:
             raise ValueError(f"method.perturb=errors draws dY from the upper level's measured "
                              f"errors, but {self.name} has no calibrated upper level attached; "
@@ -213,7 +217,8 @@ class LowerPlanner(DiffusionModule):
         if cal.get("errors") is None:
             raise ValueError("method.perturb=errors, but the upper level's calibration keeps "
                              "no error sets; hdiff-train adds them to a reused upper level.")
-        return np.asarray(cal["errors"], np.float32)
+        self._error_sets = (self.upper, np.asarray(cal["errors"], np.float32))
+        return self._error_sets[1]
 
     def key_variances(self, var, cal: dict[str, Any] | None) -> torch.Tensor:
         """K_y's diagonal per key: the calibrated one ``cal["key_var"]`` (broadcast), or
