@@ -49,11 +49,12 @@ def test_ddp_trains_one_run_per_model_logged_once_and_consistent(trained, tmp_pa
 
     lower, final = by_role["lower"].info.run_id, by_role["eval"]
     again = cli("hdiff-eval", f"run={lower}", "experiment=smoke", "n_tasks=3",
-                "closed_loop=false", *args)
+                "closed_loop=false", "threads=1", *args)       # rank 0's thread count
     assert again.returncode == 0, again.stderr[-3000:]
     assert mlc.get_run(lower).data.tags["hdiff.eval_run"] == final.info.run_id
     (redo,) = mlc.search_runs([final.info.experiment_id],
                               filter_string=f"tags.`hdiff.reeval_of` = '{lower}'")
-    for key, value in final.data.metrics.items():
-        if key != "eval/plan_seconds":
-            assert redo.data.metrics[key] == pytest.approx(value, rel=1e-6, nan_ok=True), key
+    for key, value in final.data.metrics.items():      # abs: float32 round-off of positions
+        if key != "eval/plan_seconds":                  # ~1e-10 on eval/plan_prior_rms ~5e-5
+            assert redo.data.metrics[key] == pytest.approx(value, rel=1e-6, abs=1e-9,
+                                                           nan_ok=True), key
