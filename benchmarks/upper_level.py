@@ -12,6 +12,11 @@ threads, as for ``hdiff-train``.
 
 Run: ``hdiff-bench upper_level --task maze2d_medium --steps 20000 --evals 2500 5000 10000
 20000 --data-dir data -- experiment.upper.prediction=x0 experiment.upper.lr=1e-3``.
+
+``--model runs/<upper run id>/planner.pt`` measures a trained upper level instead (its own
+task and config; no training): one line, and the CSV with ``--out``.  With ``--samples`` ≥ 2
+the line includes ``spread_auc``, whether the samples' spread flags the waypoints that lie in
+a wall (:func:`hdiff.tasks.maze2d.metrics.spread_detection`).
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from omegaconf import OmegaConf
 from hdiff.pipeline import fair_share
 from hdiff.pipeline.config import upper_config, validate
 from hdiff.pipeline.upper_report import assess_upper
+from hdiff.planners import checkpoints
 from hdiff.planners.stats import dataset_stats
 from hdiff.planners.upper import UpperPlanner
 from hdiff.tasks import get_task
@@ -46,6 +52,8 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--data-dir", default="data")
     p.add_argument("--out", type=Path, default=None, help="write upper_level.csv here")
+    p.add_argument("--model", type=Path, default=None,
+                   help="measure this trained upper level's model file, no training")
     p.add_argument("overrides", nargs="*", help="config overrides (after --)")
     args = p.parse_args()
     with initialize_config_dir(config_dir=str(CONF), version_base=None):
@@ -56,6 +64,9 @@ def main() -> None:
     validate(cfg)
     if cfg.get("threads"):   # threads=N, as for hdiff-train (else hdiff-bench's fair share)
         fair_share.resize(int(cfg.threads))
+    if args.model is not None:
+        measure_trained(args)
+        return
     task = get_task(cfg.task)
     data = task.dataset(Path(args.data_dir), "train")
     stats = dataset_stats(task, data, OmegaConf.to_container(cfg.method, resolve=True),
@@ -87,6 +98,23 @@ def main() -> None:
                     write_rows(args.out / "upper_level.csv", rows)
             if step >= args.steps:
                 break
+
+
+def measure_trained(args: argparse.Namespace) -> None:
+    """One held-out measurement of the upper level stored at ``args.model``."""
+    upper = checkpoints.load(args.model)
+    if not isinstance(upper, UpperPlanner):
+        raise ValueError(f"{args.model} is not an upper level's model file; pass the "
+                         "planner.pt of a run tagged hdiff.role=upper.")
+    t0 = time.perf_counter()
+    metrics, _ = assess_upper(upper, Path(args.data_dir), args.n_windows, args.samples,
+                              args.seed)
+    row = {"model": str(args.model), "seconds": time.perf_counter() - t0,
+           **{k: v for k, v in metrics.items() if not k[-1].isdigit()}}
+    print("  ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
+                    for k, v in row.items()), flush=True)
+    if args.out:
+        write_rows(args.out / "upper_level.csv", [row])
 
 
 def write_rows(path: Path, rows: list[dict]) -> None:

@@ -130,6 +130,34 @@ def score(plans: dict[str, np.ndarray], goal_tolerance: float = GOAL_TOLERANCE,
     return out
 
 
+def spread_detection(positions: np.ndarray, in_wall: np.ndarray) -> dict[str, float]:
+    """Does the upper level know where it errs?  For sampled waypoint positions (B, S, n, 2)
+    of B tasks, S samples each, the spread of a waypoint is its distance to the mean of its
+    task's S samples at that index, |ŷ_sk − mean_s ŷ_sk|, a per-key uncertainty that needs no
+    map.  Returns its mean over the waypoints inside a wall (``in_wall``, (B, S, n) bool) and
+    over the free ones, and ``spread_auc`` = P(spread of an in-wall waypoint > that of a free
+    one) (ties ½, the Mann–Whitney statistic): 0.5 when the spread says nothing, 1 when it
+    ranks every in-wall waypoint above every free one.  With S = 2 both samples of a key
+    have the same spread: it says that they disagree, not which one is wrong.  NaN without
+    S ≥ 2 or both groups."""
+    from scipy.stats import rankdata
+
+    nan = {"spread_in_wall": float("nan"), "spread_free": float("nan"),
+           "spread_auc": float("nan")}
+    positions, in_wall = np.asarray(positions, np.float64), np.asarray(in_wall, bool)
+    if positions.shape[1] < 2:
+        return nan
+    spread = np.linalg.norm(positions - positions.mean(axis=1, keepdims=True), axis=-1)
+    spread = np.round(spread, 9)                   # equal in exact arithmetic: a tie
+    hit, free = spread[in_wall], spread[~in_wall]
+    if not len(hit) or not len(free):
+        return nan
+    ranks = rankdata(np.r_[hit, free])[:len(hit)]              # average ranks for ties
+    auc = (ranks.sum() - len(hit) * (len(hit) + 1) / 2) / (len(hit) * len(free))
+    return {"spread_in_wall": float(hit.mean()), "spread_free": float(free.mean()),
+            "spread_auc": float(auc)}
+
+
 def _segments_in_wall(maze: Maze, sets: np.ndarray, start: np.ndarray, goal: np.ndarray,
                       tolerance: float) -> float:
     """Share of waypoint sets (B, S, n_wp, ≥2) whose polyline from ``start`` (B, 1, 2)
@@ -197,7 +225,9 @@ def waypoint_report(maze: Maze, samples: np.ndarray, true: np.ndarray, cond: np.
     * ``segment_collision_rate``: share of sampled sets whose polyline start → waypoints
       → goal crosses a wall (the swept ball, checked every :data:`SEGMENT_SPACING`), and
       ``data_segment_collision_rate`` for the true waypoints (the data curves between
-      them, so its rate is a floor, not zero).
+      them, so its rate is a floor, not zero);
+    * ``spread_in_wall`` / ``spread_free`` and ``spread_auc``: whether the samples' own
+      spread could say which waypoints are wrong, with no map (:func:`spread_detection`).
     """
     samples, true = np.asarray(samples, np.float64), np.asarray(true, np.float64)
     err = samples - true[:, None]
@@ -217,7 +247,9 @@ def waypoint_report(maze: Maze, samples: np.ndarray, true: np.ndarray, cond: np.
            "segment_collision_rate": _segments_in_wall(maze, samples, start, goal,
                                                        collision_tolerance),
            "data_segment_collision_rate": _segments_in_wall(maze, true[:, None], start, goal,
-                                                            collision_tolerance)}
+                                                            collision_tolerance),
+           **spread_detection(samples[..., :2], penetration(maze, samples[..., :2])
+                              > collision_tolerance)}
     for k, (e, ell) in enumerate(zip(pos_err, line_err, strict=True)):
         out[f"pos_error_{k}"], out[f"line_error_{k}"] = float(e), float(ell)
     return out, err

@@ -8,7 +8,13 @@ from scipy.stats import norm
 from hdiff.tasks.maze2d.cost import collision_cost
 from hdiff.tasks.maze2d.geometry import densify, penetration, wall_distance
 from hdiff.tasks.maze2d.layouts import Maze
-from hdiff.tasks.maze2d.metrics import error_calibration, score, success, waypoint_report
+from hdiff.tasks.maze2d.metrics import (
+    error_calibration,
+    score,
+    spread_detection,
+    success,
+    waypoint_report,
+)
 
 UMAZE = Maze("umaze")
 
@@ -158,6 +164,35 @@ def test_waypoint_report_known_errors_and_straight_line():
     assert metrics["waypoint_collision_rate"] == 0.5
     assert metrics["data_waypoint_collision_rate"] == 0.0
     assert metrics["segment_collision_rate"] == 0.5
+    # the two samples of waypoint 1 are 0.2 apart: both 0.1 from their mean (a tie, ½),
+    # both 0.1 above the two identical samples of waypoint 0 (spread 0)
+    assert metrics["spread_in_wall"] == pytest.approx(0.1)
+    assert metrics["spread_free"] == pytest.approx(0.1 / 3)
+    assert metrics["spread_auc"] == pytest.approx(2.5 / 3)
+
+
+def test_spread_detection_is_the_pairwise_auc_of_the_samples_spread():
+    """The AUC equals the share of (in-wall, free) pairs in which the in-wall waypoint's
+    spread is larger (ties ½), counted pair by pair; the spread is the distance to the
+    task's mean sample; one sample per task or one group alone gives NaN."""
+    rng = np.random.default_rng(0)
+    pos = rng.normal(size=(30, 3, 2, 2))
+    pos[:, :, 1] *= 2.0                                  # index 1: wider spread
+    in_wall = rng.random((30, 3, 2)) < np.array([0.1, 0.4])
+    pos[0] = 0.0                                         # three tied spreads of 0
+    out = spread_detection(pos, in_wall)
+    spread = np.linalg.norm(pos - pos.mean(axis=1, keepdims=True), axis=-1)
+    hit, free = spread[in_wall], spread[~in_wall]
+    pairs = (hit[:, None] > free[None]) + 0.5 * (hit[:, None] == free[None])
+    assert out["spread_auc"] == pytest.approx(pairs.mean())
+    assert out["spread_auc"] > 0.5                       # the wider index errs more often
+    assert out["spread_in_wall"] == pytest.approx(hit.mean())
+    assert out["spread_free"] == pytest.approx(free.mean())
+    assert spread_detection(np.ones((4, 2, 1, 2)), np.zeros((4, 2, 1), bool)) == {
+        "spread_in_wall": pytest.approx(np.nan, nan_ok=True),
+        "spread_free": pytest.approx(np.nan, nan_ok=True),
+        "spread_auc": pytest.approx(np.nan, nan_ok=True)}
+    assert np.isnan(spread_detection(pos[:, :1], in_wall[:, :1])["spread_auc"])
 
 
 def test_median_calibration_fits_the_bulk_and_the_mean_square_the_whole():
