@@ -2,7 +2,8 @@
 
 Outputs (in ``out_dir``): ``table1``, ``diagnostics``, ``closed_loop`` (Maze2D runs
 evaluated in closed loop), ``executed`` (KUKA: geometric and executed success),
-``kuka_reach`` (KUKA: flag timing or motion, from the plans), ``table2``, ``ablations``
+``kuka_reach`` (KUKA: flag timing or motion, from the plans), ``maze_failures`` (Maze2D:
+how plans fail, and against ξ with the same keys, from the plans), ``table2``, ``ablations``
 and ``missing`` as ``.md`` and ``.tex``;
 ``runs.csv`` (one row per finished job, :mod:`analysis.export`), and with ``plans_dir``
 every job's ``plans.npz``;
@@ -45,6 +46,7 @@ from analysis.table_closed_loop import closed_loop_table, has_closed_loop
 from analysis.table_diagnostics import diagnostics_table
 from analysis.table_executed import executed_table, has_executed
 from analysis.table_kuka_reach import reach_table
+from analysis.table_maze_failures import failures_table
 from analysis.table_success import success_table
 from analysis.table_towers import has_towers, towers_table
 from analysis.table_velocity import per_plan_velocity_mae, velocity_table
@@ -111,17 +113,18 @@ def _velocity_per_plan(runs: RunSet, cache: Path, report: Report) -> dict:
     return out
 
 
-def _kuka_plans(runs: RunSet, cache: Path, report: Report) -> dict:
-    """The plans of every finished KUKA job, keyed by evaluation run id."""
+def _family_plans(runs: RunSet, cache: Path, report: Report, family: str, table: str
+                  ) -> dict:
+    """The plans of every finished job of the task ``family``, keyed by evaluation run id
+    (a job without them is a note of ``table``)."""
     out = {}
     for (task, method, seed), job in runs.finished_cells().items():
-        if task_family(task) != "kuka":
+        if task_family(task) != family:
             continue
         try:
             out[job.eval_run_id] = load_plans(runs.tracking_uri, job.eval_run_id, cache)
         except (FileNotFoundError, ValueError) as err:
-            report.notes.append(f"KUKA reach table: no plans for {task}/{method}/s{seed}: "
-                                f"{err}")
+            report.notes.append(f"{table}: no plans for {task}/{method}/s{seed}: {err}")
     return out
 
 
@@ -197,9 +200,13 @@ def build_report(runs: RunSet, out_dir: str | Path, what: Sequence[str] = PARTS,
                 _table(report, closed_loop_table(runs), reads)
             if has_executed(runs):
                 _table(report, executed_table(runs), reads)
-                _table(report, reach_table(runs, _kuka_plans(runs, cache, report)), reads)
+                _table(report, reach_table(runs, _family_plans(runs, cache, report, "kuka",
+                                                               "KUKA reach table")), reads)
             if has_towers(runs):
                 _table(report, towers_table(runs), reads)
+            if any(task_family(t) == "maze2d" for t in runs.tasks):
+                _table(report, failures_table(runs, _family_plans(
+                    runs, cache, report, "maze2d", "Maze2D failures table")), reads)
         if "table2" in parts:
             if any(task_family(t) == "maze2d" for t in runs.tasks):
                 _table(report, velocity_table(runs, _velocity_per_plan(runs, cache, report)),

@@ -92,7 +92,8 @@ def test_every_report_table_says_which_evaluation_it_read(store, tmp_path):
     report = build_report(load_runs(store.uri, sweep="t1"), tmp_path,
                           ["table1", "table2", "ablations"])
     assert set(report.tables) == {"table1", "diagnostics", "closed_loop", "executed",
-                                  "kuka_reach", "table2", "ablations", "missing"}
+                                  "kuka_reach", "maze_failures", "table2", "ablations",
+                                  "missing"}
     for name, table in report.tables.items():
         read = [n for n in table.notes if n.startswith("Evaluation:")]
         assert read == ([] if name == "missing" else

@@ -68,8 +68,8 @@ def test_read_chain_roundtrip(t1, tmp_path):
 def test_report_folder(t1, tmp_path):
     report = build_report(t1, tmp_path / "out")
     names = {p.name for p in report.files}
-    for stem in ("table1", "closed_loop", "executed", "kuka_reach", "table2", "ablations",
-                 "missing"):
+    for stem in ("table1", "closed_loop", "executed", "kuka_reach", "maze_failures", "table2",
+                 "ablations", "missing"):
         assert {f"{stem}.md", f"{stem}.tex"} <= names
     for stem in ("monitor_curves", "velocity_consistency_maze2d_umaze",
                  "samples_maze2d_umaze", "denoising_maze2d_umaze", "samples_kuka_stack"):

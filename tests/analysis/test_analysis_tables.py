@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from analysis.ablations import ablation_factors, ablation_table
@@ -12,6 +13,7 @@ from analysis.runs import load_runs
 from analysis.table_closed_loop import closed_loop_table, has_closed_loop
 from analysis.table_executed import executed_table, has_executed
 from analysis.table_kuka_reach import reach_stats, reach_table
+from analysis.table_maze_failures import against_reference, failures_table, outcomes
 from analysis.table_success import success_table
 from analysis.table_velocity import per_plan_velocity_mae, velocity_table
 from analysis.tables import MISSING, latex_escape
@@ -201,13 +203,61 @@ def test_reach_separates_flag_timing_from_motion():
 
 
 def test_reach_table_from_the_plans_of_each_seed(t1, tmp_path):
-    from analysis.report import Report, _kuka_plans
+    from analysis.report import Report, _family_plans
 
     report = Report(tmp_path)
-    table = reach_table(t1, _kuka_plans(t1, tmp_path, report))
+    table = reach_table(t1, _family_plans(t1, tmp_path, report, "kuka", "KUKA reach table"))
     d = row(table, "KUKA stacking", "Diffuser")   # seed 1 logged no plans: seed 0 only
     assert d["Seeds"] == "1" and d["Geometric"] == "50.0 %"
     assert d["Grasp reached"] == "100.0 %" and d["Best-timed flags"] == "100.0 %"
     assert d["Per seed (geometric / best-timed, %)"] == "s0: 50 / 100"
     assert any("no plans for kuka_stack/diffuser/s1" in n for n in report.notes)
     assert {r[0] for r in table.rows} == {"KUKA stacking"}
+
+
+def umaze_top_row_plans(y_offsets, goal_shift=0.0, waypoints=None) -> dict:
+    """Straight plans along umaze's free top row (y = 1, the wall face for the ball's
+    centre at y = 1.4), each lifted by its offset, to the goal at (1, 1) shifted in x."""
+    x = np.linspace(-1.0, 1.0, 32)
+    pos = np.stack([np.c_[x, np.full_like(x, 1.0 + dy)] for dy in y_offsets])
+    n = len(y_offsets)
+    plans = {"positions": pos.astype(np.float32), "velocities": np.zeros_like(pos, np.float32),
+             "starts": np.c_[pos[:, 0], np.zeros((n, 2))].astype(np.float32),
+             "goals": np.tile([1.0 + goal_shift, 1.0], (n, 1)).astype(np.float32),
+             "maze": np.array("umaze"), "dt": np.array(0.01)}
+    if waypoints is not None:
+        plans["waypoints"] = waypoints
+    return plans
+
+
+def test_maze_outcomes_split_every_plan_once():
+    """Free, 0.02 into the top wall (a graze), 0.05 into it (a collision); shifting the goal
+    0.6 away makes every plan a goal miss whatever the walls."""
+    out = outcomes(umaze_top_row_plans([0.0, 0.42, 0.45]))
+    assert [out[k].tolist() for k in ("success", "graze", "collision", "goal_missed")] == [
+        [True, False, False], [False, True, False], [False, False, True], [False] * 3]
+    np.testing.assert_allclose(out["depth"], [0.0, 0.02, 0.05], atol=1e-6)
+    far = outcomes(umaze_top_row_plans([0.0, 0.42, 0.6], goal_shift=0.6))
+    assert far["goal_missed"].all() and not (far["success"] | far["graze"]).any()
+
+
+def test_against_reference_pairs_plans_with_the_same_keys_only():
+    keys = np.zeros((3, 2, 4), np.float32)
+    mine = umaze_top_row_plans([0.0, 0.0, 0.6], waypoints=keys)     # ok, ok, fails
+    ref = umaze_top_row_plans([0.6, 0.0, 0.0], waypoints=keys)       # fails, ok, ok
+    assert against_reference(mine, ref) == (1, 1)
+    assert against_reference(mine, umaze_top_row_plans([0.6] * 3, waypoints=keys)) == (2, 0)
+    assert against_reference(mine, umaze_top_row_plans([0.0] * 3, waypoints=keys + 1)) is None
+    assert against_reference(umaze_top_row_plans([0.0] * 3), ref) is None
+
+
+def test_failures_table_from_the_plans_of_each_seed(t1, tmp_path):
+    from analysis.report import Report, _family_plans
+
+    report = Report(tmp_path)
+    table = failures_table(t1, _family_plans(t1, tmp_path, report, "maze2d", "failures"))
+    assert {r[0] for r in table.rows} == {"Maze2D U-Maze"}
+    d = row(table, "Maze2D U-Maze", "Diffuser")
+    shares = [float(d[c].rstrip(" %")) for c in table.columns[3:7]]
+    assert sum(shares) == pytest.approx(100.0, abs=0.2)
+    assert d["Against ξ, same keys: won / lost"] == MISSING      # no gp_mean in the store
