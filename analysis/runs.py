@@ -23,11 +23,11 @@ evaluation is *missing*.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Hashable, Iterable, Sequence
+from collections.abc import Callable, Hashable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from analysis.paper import order_methods, order_tasks
+from analysis.paper import order_methods, order_tasks, task_family
 from hdiff.pipeline.sweep import LAUNCH_TAG
 from hdiff.tracking import PARENT, TAG, client, resolve_tracking_uri, retry_locked
 
@@ -198,6 +198,19 @@ class RunSet:
 
     def finished_cells(self) -> dict[tuple[str, str, str], Job]:
         return {k: j for k, j in self.cells().items() if j.finished}
+
+    def cells_with_plans(self, family: str, plans: Mapping[str, object]
+                         ) -> Iterator[tuple[str, str, list[Job]]]:
+        """(task, method, finished jobs in seed order) for every task of ``family`` and
+        method with at least one job whose evaluation run id is in ``plans``."""
+        cells = self.finished_cells()
+        for task in (t for t in self.tasks if task_family(t) == family):
+            for method in self.methods:
+                jobs = sorted((j for (t, m, _), j in cells.items() if t == task
+                               and m == method and j.eval_run_id in plans),
+                              key=lambda j: seed_key(j.seed))
+                if jobs:
+                    yield task, method, jobs
 
     def evaluation_note(self) -> str:
         """Which evaluations the tables read (:data:`READS`) and with which sampler

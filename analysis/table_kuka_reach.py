@@ -20,8 +20,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from analysis.paper import method_label, task_family, task_label
-from analysis.runs import RunSet, seed_key
+from analysis.paper import method_label, task_label
+from analysis.runs import RunSet
 from analysis.tables import Table
 
 STATS = ("geometric", "grasp_at_flag", "grasp_reached", "place_at_flag", "place_reached",
@@ -52,23 +52,17 @@ def reach_stats(plans: Mapping[str, np.ndarray]) -> dict[str, float]:
 def reach_table(runs: RunSet, plans: Mapping[str, Mapping[str, np.ndarray]]) -> Table:
     """One row per KUKA task × method: the means over the finished seeds whose plans are in
     ``plans`` (keyed by evaluation run id)."""
-    cells = runs.finished_cells()
     rows, records = [], []
-    for task in (t for t in runs.tasks if task_family(t) == "kuka"):
-        for method in runs.methods:
-            jobs = sorted((j for (t, m, _), j in cells.items() if t == task and m == method
-                           and j.eval_run_id in plans), key=lambda j: seed_key(j.seed))
-            if not jobs:
-                continue
-            per = [reach_stats(plans[j.eval_run_id]) for j in jobs]
-            mean = {k: float(np.mean([p[k] for p in per])) for k in STATS}
-            seeds = ", ".join(f"s{j.seed}: {100 * p['geometric']:.0f} / "
-                              f"{100 * p['best_timed']:.0f}" for j, p in zip(jobs, per,
-                                                                             strict=True))
-            rows.append([task_label(task), method_label(method), str(len(jobs)),
-                         *(f"{100 * mean[k]:.1f} %" for k in STATS[:6]), seeds,
-                         f"{mean['grasp_miss_cm']:.1f} cm", f"{mean['closest_grasp_cm']:.1f} cm"])
-            records.append({"task": task, "method": method, "per_seed": per, **mean})
+    for task, method, jobs in runs.cells_with_plans("kuka", plans):
+        per = [reach_stats(plans[j.eval_run_id]) for j in jobs]
+        mean = {k: float(np.mean([p[k] for p in per])) for k in STATS}
+        seeds = ", ".join(f"s{j.seed}: {100 * p['geometric']:.0f} / "
+                          f"{100 * p['best_timed']:.0f}" for j, p in zip(jobs, per,
+                                                                         strict=True))
+        rows.append([task_label(task), method_label(method), str(len(jobs)),
+                     *(f"{100 * mean[k]:.1f} %" for k in STATS[:6]), seeds,
+                     f"{mean['grasp_miss_cm']:.1f} cm", f"{mean['closest_grasp_cm']:.1f} cm"])
+        records.append({"task": task, "method": method, "per_seed": per, **mean})
     notes = ["Grasp/place at flag: the tool within tolerance of the grasp/place point at the "
              "scored flag's rise/fall; reached: at any step; best-timed flags: grasp point "
              "then place point reached in that order, i.e. geometric success with the flags "

@@ -25,8 +25,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from analysis.paper import method_label, task_family, task_label
-from analysis.runs import RunSet, seed_key
+from analysis.paper import method_label, task_label
+from analysis.runs import RunSet
 from analysis.tables import MISSING, Table
 from hdiff.tasks.maze2d.metrics import GOAL_TOLERANCE, max_penetration, maze_of
 
@@ -69,32 +69,27 @@ def failures_table(runs: RunSet, plans: Mapping[str, Mapping[str, np.ndarray]]) 
     the plans that touch a wall, and the paired count against ξ (module docstring)."""
     cells = runs.finished_cells()
     rows, records = [], []
-    for task in (t for t in runs.tasks if task_family(t) == "maze2d"):
-        for method in runs.methods:
-            jobs = sorted((j for (t, m, _), j in cells.items() if t == task and m == method
-                           and j.eval_run_id in plans), key=lambda j: seed_key(j.seed))
-            if not jobs:
-                continue
-            per = [outcomes(plans[j.eval_run_id]) for j in jobs]
-            share = {k: float(np.mean([p[k].mean() for p in per])) for k in OUTCOMES}
-            depths = np.concatenate([p["depth"][p["depth"] > 0] for p in per])
-            paired = {}
-            for job in jobs:
-                ref = cells.get((task, REFERENCE, job.seed))
-                if method != REFERENCE and ref is not None and ref.eval_run_id in plans:
-                    pair = against_reference(plans[job.eval_run_id], plans[ref.eval_run_id])
-                    if pair is not None:
-                        paired[job.seed] = pair
-            won, lost = (sum(p[0] for p in paired.values()), sum(p[1] for p in paired.values()))
-            rows.append([task_label(task), method_label(method), str(len(jobs)),
-                         *(f"{100 * share[k]:.1f} %" for k in OUTCOMES),
-                         f"{np.median(depths):.3f}" if len(depths) else MISSING,
-                         f"{won} / {lost} ({len(paired)} seed{'s' * (len(paired) > 1)})"
-                         if paired else MISSING,
-                         ", ".join(f"s{s}: {w} / {x}" for s, (w, x) in paired.items())
-                         or MISSING])
-            records.append({"task": task, "method": method, **share,
-                            "paired": {str(s): list(p) for s, p in paired.items()}})
+    for task, method, jobs in runs.cells_with_plans("maze2d", plans):
+        per = [outcomes(plans[j.eval_run_id]) for j in jobs]
+        share = {k: float(np.mean([p[k].mean() for p in per])) for k in OUTCOMES}
+        depths = np.concatenate([p["depth"][p["depth"] > 0] for p in per])
+        paired = {}
+        for job in jobs:
+            ref = cells.get((task, REFERENCE, job.seed))
+            if method != REFERENCE and ref is not None and ref.eval_run_id in plans:
+                pair = against_reference(plans[job.eval_run_id], plans[ref.eval_run_id])
+                if pair is not None:
+                    paired[job.seed] = pair
+        won, lost = (sum(p[0] for p in paired.values()), sum(p[1] for p in paired.values()))
+        rows.append([task_label(task), method_label(method), str(len(jobs)),
+                     *(f"{100 * share[k]:.1f} %" for k in OUTCOMES),
+                     f"{np.median(depths):.3f}" if len(depths) else MISSING,
+                     f"{won} / {lost} ({len(paired)} seed{'s' * (len(paired) > 1)})"
+                     if paired else MISSING,
+                     ", ".join(f"s{s}: {w} / {x}" for s, (w, x) in paired.items())
+                     or MISSING])
+        records.append({"task": task, "method": method, **share,
+                        "paired": {str(s): list(p) for s, p in paired.items()}})
     notes = [f"Each plan is exactly one of: success, goal missed (> {GOAL_TOLERANCE} from the "
              f"goal), graze (goal reached, at most {GRAZE_DEPTH} into a wall: as deep as the "
              "data's own wall contacts) or collision (deeper); shares are means over seeds. "
