@@ -215,6 +215,12 @@ def test_maze_cpu_upper_levels_are_set_per_maze():
             assert isinstance(net, KeyTransformer) and len(net.encoder.layers) == 4
             assert net.inp.out_features == 128
             assert lower_config(cfg, {})["optim"] == lower_config(umaze, {})["optim"]
+            longer = compose("train", overrides=[f"task=maze2d_{maze}", "experiment=cpu",
+                                                 "method=hgpmp", "ablation=upper_steps_40k"])
+            validate(longer)     # the ablation comes after the per-maze file: its budget wins
+            assert longer.experiment.upper.steps == 40000
+            assert upper_config(longer, {})["model"] == up["model"]
+            assert lower_config(longer, {}) == lower_config(cfg, {})
         for bad, match in (("experiment.upper.prediction=v", "experiment.upper.prediction"),
                            ("experiment.upper.cond_freqs=-1", "experiment.upper.cond_freqs")):
             cfg = compose("train", overrides=["task=maze2d_medium", "experiment=cpu", bad])

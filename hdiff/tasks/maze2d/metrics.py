@@ -237,19 +237,17 @@ def waypoint_report(maze: Maze, samples: np.ndarray, true: np.ndarray, cond: np.
     line = start + frac * (goal - start)
     line_err = np.linalg.norm(line - true[..., :2], axis=-1).mean(axis=0)
 
-    def in_wall(points: np.ndarray) -> np.ndarray:
-        return penetration(maze, points[..., :2]).max(axis=-1) > collision_tolerance
-
+    sample_in_wall = penetration(maze, samples[..., :2]) > collision_tolerance  # (B, S, n_wp)
+    true_in_wall = penetration(maze, true[..., :2]) > collision_tolerance
     out = {"pos_error": float(pos_err.mean()), "line_error": float(line_err.mean()),
            "vel_error": float(np.linalg.norm(err[..., 2:], axis=-1).mean()),
-           "waypoint_collision_rate": float(in_wall(samples).mean()),
-           "data_waypoint_collision_rate": float(in_wall(true).mean()),
+           "waypoint_collision_rate": float(sample_in_wall.any(axis=-1).mean()),
+           "data_waypoint_collision_rate": float(true_in_wall.any(axis=-1).mean()),
            "segment_collision_rate": _segments_in_wall(maze, samples, start, goal,
                                                        collision_tolerance),
            "data_segment_collision_rate": _segments_in_wall(maze, true[:, None], start, goal,
                                                             collision_tolerance),
-           **spread_detection(samples[..., :2], penetration(maze, samples[..., :2])
-                              > collision_tolerance)}
+           **spread_detection(samples[..., :2], sample_in_wall)}
     for k, (e, ell) in enumerate(zip(pos_err, line_err, strict=True)):
         out[f"pos_error_{k}"], out[f"line_error_{k}"] = float(e), float(ell)
     return out, err
