@@ -194,8 +194,9 @@ def test_a_sweep_launched_in_parts_expects_every_launch(tmp_path):
 
 def test_maze_cpu_upper_levels_are_set_per_maze():
     """conf/experiment_task/cpu_maze2d_{medium,large}.yaml: their upper levels are the
-    KeyTransformer, predict x0, see Fourier features of start and goal and train 10k / 20k
-    steps at lr 1e-3 (chosen on held-out windows, results/cpu/README.md); umaze keeps
+    KeyTransformer, predict x0, see Fourier features of start and goal and train 10k / 40k
+    steps at lr 1e-3 (chosen on held-out windows, results/cpu/README.md); the
+    upper_steps_{20k,40k} ablations set other budgets and nothing else; umaze keeps
     cpu.yaml's eps key-MLP upper level, so its Table I runs stay valid; the lower levels are
     cpu.yaml's on every maze."""
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
@@ -204,7 +205,7 @@ def test_maze_cpu_upper_levels_are_set_per_maze():
         assert upper_config(umaze, {})["model"]["cond_freqs"] == 0
         assert isinstance(build_net(umaze.experiment.upper.net, length=8, channels=4,
                                     cond_dim=64), KeyMLP)
-        for maze, steps in (("medium", 10000), ("large", 20000)):
+        for maze, steps, other in (("medium", 10000, "40k"), ("large", 40000, "20k")):
             cfg = compose("train", overrides=[f"task=maze2d_{maze}", "experiment=cpu",
                                               "method=hgpmp"])
             validate(cfg)
@@ -215,12 +216,12 @@ def test_maze_cpu_upper_levels_are_set_per_maze():
             assert isinstance(net, KeyTransformer) and len(net.encoder.layers) == 4
             assert net.inp.out_features == 128
             assert lower_config(cfg, {})["optim"] == lower_config(umaze, {})["optim"]
-            longer = compose("train", overrides=[f"task=maze2d_{maze}", "experiment=cpu",
-                                                 "method=hgpmp", "ablation=upper_steps_40k"])
-            validate(longer)     # the ablation comes after the per-maze file: its budget wins
-            assert longer.experiment.upper.steps == 40000
-            assert upper_config(longer, {})["model"] == up["model"]
-            assert lower_config(longer, {}) == lower_config(cfg, {})
+            budget = compose("train", overrides=[f"task=maze2d_{maze}", "experiment=cpu",
+                                                 "method=hgpmp", f"ablation=upper_steps_{other}"])
+            validate(budget)     # the ablation comes after the per-maze file: its budget wins
+            assert budget.experiment.upper.steps == int(other[:-1]) * 1000 != steps
+            assert upper_config(budget, {})["model"] == up["model"]
+            assert lower_config(budget, {}) == lower_config(cfg, {})
         for bad, match in (("experiment.upper.prediction=v", "experiment.upper.prediction"),
                            ("experiment.upper.cond_freqs=-1", "experiment.upper.cond_freqs")):
             cfg = compose("train", overrides=["task=maze2d_medium", "experiment=cpu", bad])
