@@ -4,9 +4,9 @@
 # Fourier features of start and goal, and trains 40000 steps at lr 1e-3.  Chosen on held-out
 # large windows (results/cpu/upper_level/large_transformer.csv, docs/maze2d.md): waypoint
 # sets with a waypoint in a wall 36.5 / 27.0 / 18.3 % at 5k / 10k / 20k steps (the data's own
-# 1.6 %), against the key MLP's 46.9 % at 60k; in the full pipeline 19.3 % at 20k and 13.0 %
-# at 40k (seed 0, 1000 windows x 4 samples; results/cpu/README.md, "The large upper level at
-# twice the budget").  40k steps take ~80-120 min on one CPU thread.  The old 20k budget is
+# 1.6 %), against the key MLP's 46.9 % at 60k; in the full pipeline 19.0 % at 20k and 13.3 %
+# at 40k (mean of seeds 0-2, 1000 windows x 4 samples; results/cpu/README.md, "40k steps as
+# large's default").  40k steps took 105-135 min here at one thread beside other jobs.  The old 20k budget is
 # `ablation=upper_steps_20k`.  The lower levels keep cpu.yaml's schedule.
 upper:
   steps: 40000
