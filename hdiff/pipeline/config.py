@@ -6,6 +6,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from hdiff.pipeline.data import TRAIN_WINDOWS
 from hdiff.planners.registry import planner_class
 
 PREDICTIONS = ("eps", "x0")
@@ -43,6 +44,9 @@ def validate(cfg: DictConfig) -> None:
         raise ValueError(f"method.perturb must be true (Alg. 2's dC, dY), false, 'upper' "
                          f"(the upper level's own samples) or 'errors' (dY resampled from its "
                          f"measured error sets), got {perturb!r}.")
+    if method.get("train_windows", "all") not in TRAIN_WINDOWS:
+        raise ValueError(f"method.train_windows must be one of {TRAIN_WINDOWS}, got "
+                         f"{method.train_windows!r}.")
     gp = method.get("gp")
     if gp is not None:
         if gp.qc != "auto" and not all(float(q) > 0 for q in _as_list(gp.qc)):

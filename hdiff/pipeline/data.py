@@ -1,4 +1,5 @@
-"""The training dataset of a task; at ``experiment=smoke`` a tiny one is generated."""
+"""The training dataset of a task (at ``experiment=smoke`` a tiny one is generated) and
+the lower level's share of it (``method.train_windows``)."""
 
 from __future__ import annotations
 
@@ -27,3 +28,20 @@ def load_dataset(task, cfg: DictConfig):
         data_seed = int(cfg.task.get("dataset", {}).get("seed", 0))  # the data, not the run
         task.generate_dataset(data_dir, data_seed, OmegaConf.to_container(smoke, resolve=True))
     return task.dataset(data_dir, "train")
+
+
+#: ``method.train_windows``: which training windows the lower level learns from
+TRAIN_WINDOWS = ("all", "contact_free")
+
+
+def lower_windows(task, dataset, method: DictConfig):
+    """``all``: every window; ``contact_free``: those the task's collision check passes
+    (:meth:`hdiff.tasks.base.Task.contact_free`).  The upper level and the statistics
+    (normalisation, q_c) always see every window."""
+    choice = method.get("train_windows", "all")
+    if choice == "all":
+        return dataset
+    kept = task.contact_free(dataset)
+    print(f"[hdiff] method.train_windows=contact_free: the lower level trains on {len(kept)} "
+          f"of {len(dataset)} windows ({100.0 * (1 - len(kept) / len(dataset)):.1f} % dropped)")
+    return kept

@@ -38,7 +38,7 @@ from hdiff.pipeline.callbacks import (
     curve_steps,
 )
 from hdiff.pipeline.config import lower_config, upper_config, validate
-from hdiff.pipeline.data import load_dataset
+from hdiff.pipeline.data import load_dataset, lower_windows
 from hdiff.pipeline.evaluate_run import evaluate_and_log, resolve_model, selection_tag
 from hdiff.pipeline.reuse import adopt, source_config
 from hdiff.pipeline.sweep import exclusive, sweep_parent
@@ -356,7 +356,7 @@ def run_training(cfg: DictConfig) -> dict[str, Any]:
     module = cls(lower_config(cfg, stats))
     if upper is not None:
         checkpoints.attach_upper(module, upper)
-    ref = fit(module, cfg, "lower", dataset, upper_ref)
+    ref = fit(module, cfg, "lower", lower_windows(task, dataset, cfg.method), upper_ref)
     out: dict[str, Any] = {"train_run_id": ref["run_id"], "model": ref["model"],
                            "upper_run_id": upper_ref["run_id"] if upper_ref else None}
     if global_rank() > 0:   # rank 0 evaluates

@@ -94,6 +94,13 @@ class Task(ABC):
         raise ValueError(f"method.perturb=upper is not available on task {self.name}; use "
                          "method.perturb=true (Alg. 2's dC, dY)")
 
+    def contact_free(self, dataset: torch.utils.data.Dataset) -> torch.utils.data.Dataset:
+        """The windows of ``dataset`` that the task's own collision check passes
+        (``method.train_windows = contact_free``).  Default: none."""
+        raise ValueError(f"method.train_windows=contact_free is not available on task "
+                         f"{self.name} (it has no collision check of training windows); use "
+                         "method.train_windows=all")
+
     def with_error_keys(self, batch: dict[str, torch.Tensor], generator: torch.Generator,
                         errors: np.ndarray) -> dict[str, torch.Tensor]:
         """The batch with dY drawn from the upper level's measured error sets ``errors``

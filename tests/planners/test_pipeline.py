@@ -4,6 +4,7 @@ MLflow store with its metrics and artifacts; resume, equivalences and config err
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -436,6 +437,26 @@ def test_lower_level_can_train_on_the_upper_levels_measured_error_sets(workdir, 
     assert model.error_sets().shape[1:] == (8, 4)
     with pytest.raises(ValueError, match="method.perturb=errors is not available"):
         Task.with_error_keys(model.task, {}, torch.Generator(), model.error_sets())
+
+
+def test_lower_level_can_train_on_contact_free_windows_only(workdir, trained, capsys):
+    """ablation=contact_free_windows (method.train_windows=contact_free): the lower level
+    trains on the windows the scorer's wall check passes, as its own run, with the same
+    upper level; KUKA-like tasks refuse it; a bad value fails before training."""
+    from hdiff.planners import checkpoints
+    from hdiff.tasks.base import Task
+
+    out = run_training(make_cfg(workdir, "method=hgpmp", "ablation=contact_free_windows"))
+    assert out["train_run_id"] != trained["hgpmp"]["train_run_id"]
+    assert out["upper_run_id"] == trained["hgpmp"]["upper_run_id"]
+    assert re.search(r"trains on \d+ of \d+ windows", capsys.readouterr().out)
+    model = checkpoints.load(Path(out["model"]))
+    assert model.config["method"]["train_windows"] == "contact_free"
+    with pytest.raises(ValueError, match="method.train_windows=contact_free is not available"):
+        Task.contact_free(model.task, None)
+    with pytest.raises(ValueError, match="method.train_windows must be one of"):
+        run_training(make_cfg(workdir, "method=hgpmp", "ablation=contact_free_windows",
+                              "method.train_windows=free"))
 
 
 def test_data_row_plans_each_tasks_own_held_out_window(workdir, trained):

@@ -29,6 +29,7 @@ from hdiff.tasks.maze2d.metrics import (
     max_penetration,
     run_closed_loop,
     score,
+    step_penetration,
     success,
     waypoint_report,
 )
@@ -238,6 +239,15 @@ class Maze2DTask(Task):
                               float(self.cfg.dataset.val_fraction))
         stats = {**self.statistics(data_dir), "dataset_id": self._dataset_id(Path(data_dir))}
         return WindowDataset(segs, self.spec, stats)
+
+    def contact_free(self, dataset: WindowDataset) -> WindowDataset:
+        """The windows whose swept ball never penetrates a wall by more than
+        ``eval.collision_tolerance``: the scorer's own rule (:func:`metrics.success`,
+        checked every 0.005 units along each step), so the lower level learns only from
+        windows that would pass it as plans (``method.train_windows = contact_free``)."""
+        pen = dataset.window_maxima([step_penetration(self.maze, seg[:, :2])
+                                     for seg in dataset.segments])
+        return dataset.subset(pen <= float(self.cfg.eval.collision_tolerance))
 
     def with_upper_keys(self, batch: dict[str, torch.Tensor], upper: torch.Tensor
                         ) -> dict[str, torch.Tensor]:

@@ -49,6 +49,24 @@ def max_penetration(maze: Maze, positions: np.ndarray, spacing: float = CHECK_SP
     return np.array([penetration(maze, densify(p, spacing), radius).max() for p in positions])
 
 
+def step_penetration(maze: Maze, positions: np.ndarray, spacing: float = CHECK_SPACING,
+                     radius: float = BALL_RADIUS, chunk: int = 50_000) -> np.ndarray:
+    """(L-1,) deepest wall penetration of the swept ball along each step p_t -> p_{t+1}
+    of one long (L, 2) path (a data segment), checked every ``spacing`` as in
+    :func:`max_penetration`; the max over a window's steps is that window's."""
+    pos = np.asarray(positions, dtype=np.float64)
+    out = np.empty(max(len(pos) - 1, 0))
+    for a in range(0, len(out), chunk):
+        part = pos[a:a + chunk + 1]
+        pts = densify(part, spacing)
+        n_sub = (len(pts) - 1) // (len(part) - 1)
+        pen = penetration(maze, pts, radius)
+        rows = pen[:-1].reshape(len(part) - 1, n_sub)
+        ends = np.r_[rows[1:, 0], pen[-1]]                        # each step's endpoint
+        out[a:a + len(part) - 1] = np.maximum(rows.max(axis=1), ends)
+    return out
+
+
 def velocity_mae_per_plan(positions: np.ndarray, velocities: np.ndarray, dt: float = DT
                           ) -> np.ndarray:
     """(B,) mean over steps and axes of |v_t - (p_{t+1} - p_t) / dt| for each plan."""

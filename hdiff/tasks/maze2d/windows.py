@@ -161,6 +161,36 @@ class WindowDataset(torch.utils.data.Dataset):
                       "cond_max": np.r_[hi, hi[:2]].astype(np.float32),
                       "n_windows": len(self.index), **stats}
 
+    def window_maxima(self, step_values: list[np.ndarray]) -> np.ndarray:
+        """(N,) per window, in index order, the max of a per-step quantity over its H - 1
+        steps; ``step_values[i]`` (len(segment i) - 1,) belongs to the steps t -> t+1 of
+        segment i (a padded window takes all of its segment's steps: the hold adds none)."""
+        h = self.spec.horizon
+        per_seg = []
+        for seg, vals in zip(self.segments, step_values, strict=True):
+            vals = np.asarray(vals, dtype=np.float64)
+            if len(vals) != len(seg) - 1:
+                raise ValueError(f"{len(vals)} step values for a segment of {len(seg)} states")
+            if len(seg) < h:
+                per_seg.append(np.array([vals.max(initial=-np.inf)]))
+            else:
+                per_seg.append(np.lib.stride_tricks.sliding_window_view(vals, h - 1).max(1))
+        return np.concatenate(per_seg)
+
+    def subset(self, keep: np.ndarray) -> WindowDataset:
+        """The windows where the (N,) bool ``keep`` holds; the statistics stay the full
+        dataset's (so normalisation does not change), ``n_windows`` becomes the kept count."""
+        keep = np.asarray(keep, dtype=bool)
+        if keep.shape != (len(self.index),):
+            raise ValueError(f"keep has shape {keep.shape}, expected ({len(self.index)},)")
+        if not keep.any():
+            raise ValueError("no window is kept; check the filter (e.g. its tolerance)")
+        out = object.__new__(WindowDataset)
+        out.segments, out.spec = self.segments, self.spec
+        out.index = self.index[keep]
+        out.stats = {**self.stats, "n_windows": int(keep.sum())}
+        return out
+
     def __len__(self) -> int:
         return len(self.index)
 

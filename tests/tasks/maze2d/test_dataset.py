@@ -10,7 +10,9 @@ import torch
 from hdiff.tasks.maze2d import storage
 from hdiff.tasks.maze2d.datagen import SUCCESS_RADIUS, Episode
 from hdiff.tasks.maze2d.geometry import wall_distance
+from hdiff.tasks.maze2d.metrics import max_penetration, step_penetration
 from hdiff.tasks.maze2d.physics import DT
+from hdiff.tasks.maze2d.windows import KeySpec, WindowDataset
 
 from .conftest import SMALL_STEPS, make_task
 
@@ -167,3 +169,40 @@ def test_interrupted_generation_is_reported(small_data, tmp_path):
     meta_file.unlink()
     with pytest.raises(ValueError, match="interrupted hdiff-datagen"):
         task.generate_dataset(tmp_path, 0, {"n_steps": SMALL_STEPS})
+
+
+def test_window_maxima_and_subset_match_brute_force():
+    h = 8
+    spec = KeySpec(h, 2, 1e-4, 1e-2, 0.25, 1e-4)
+    rng = np.random.default_rng(0)
+    segs = [rng.normal(size=(n, 4)) for n in (20, 5, 8)]       # 13 + 1 (padded) + 1 windows
+    ds = WindowDataset(segs, spec, {})
+    vals = [rng.random(len(s) - 1) for s in segs]
+    got = ds.window_maxima(vals)
+    want = [vals[i][a:a + h - 1].max() for i, a in ds.index]
+    np.testing.assert_array_equal(got, want)
+    keep = got > np.median(got)
+    sub = ds.subset(keep)
+    assert len(sub) == keep.sum() == sub.stats["n_windows"]
+    assert sub.stats["min"] is ds.stats["min"]                 # normalisation unchanged
+    torch.testing.assert_close(sub[0]["traj"], ds[int(np.flatnonzero(keep)[0])]["traj"])
+    with pytest.raises(ValueError, match="no window is kept"):
+        ds.subset(np.zeros(len(ds), bool))
+    with pytest.raises(ValueError, match="step values"):
+        ds.window_maxima([v[:-1] for v in vals])
+
+
+def test_contact_free_keeps_exactly_the_windows_the_scorer_passes(small_data):
+    task, data_dir = small_data
+    ds = task.dataset(data_dir, "train")
+    free = task.contact_free(ds)
+    assert 0 < len(free) < len(ds)                             # the data grazes walls
+    kept = {tuple(r) for r in free.index}
+    mine = ds.window_maxima([step_penetration(task.maze, s[:, :2]) for s in ds.segments])
+    picks = np.random.default_rng(1).choice(len(ds), 300, replace=False)
+    pos = np.stack([ds[int(i)]["traj"][:, :2].double().numpy() for i in picks])
+    scorer = max_penetration(task.maze, pos)                   # the dense reference
+    np.testing.assert_allclose(mine[picks], scorer, atol=2.5e-3)   # samples 0.005 apart
+    is_kept = np.array([tuple(ds.index[i]) in kept for i in picks])
+    np.testing.assert_array_equal(is_kept, mine[picks] <= 0.0)
+    assert is_kept.any() and (~is_kept).any() and scorer[~is_kept].max() > 0.01

@@ -10,8 +10,10 @@ from hdiff.tasks.maze2d.geometry import densify, penetration, wall_distance
 from hdiff.tasks.maze2d.layouts import Maze
 from hdiff.tasks.maze2d.metrics import (
     error_calibration,
+    max_penetration,
     score,
     spread_detection,
+    step_penetration,
     success,
     waypoint_report,
 )
@@ -262,3 +264,16 @@ def test_cost_gradcheck():
                                     atol=1e-6)
     grad, = torch.autograd.grad(collision_cost(UMAZE, traj).sum(), traj)
     assert grad[0, 2, 1] < 0                  # above the wall top y = 0.5: descent lifts it
+
+
+def test_step_penetration_is_each_steps_own_swept_check():
+    # a free route, then a detour whose steps clip the corner of umaze's wall (2, 2), then
+    # free again; each step's value must be max_penetration of that two-point path, and the
+    # long path is cut into chunks without changing a value
+    path = np.concatenate([line((-1.0, 1.0), (0.2, 0.9), 40), line((0.9, 0.2), (1.0, -1.0), 40)])
+    steps = step_penetration(UMAZE, path, chunk=7)
+    dense = max_penetration(UMAZE, np.stack([path[:-1], path[1:]], axis=1))
+    assert steps.shape == (len(path) - 1,)
+    np.testing.assert_allclose(steps, dense, atol=1e-3)   # both sample within 0.0025 of the path
+    assert steps[39] > 0.02 and steps[:39].max() == 0.0 and steps[40:].max() == 0.0
+    np.testing.assert_allclose(steps.max(), max_penetration(UMAZE, path[None])[0], atol=1e-3)
