@@ -368,6 +368,58 @@ def test_bench_sampling_runs_every_method_at_few_calls(workdir, trained, tmp_pat
     assert "| full | — |" in heldout and "| 2 | 0.0 |" in heldout and "| 2 | 1.0 |" in heldout
 
 
+def test_bench_true_keys_reproduces_the_final_evaluation_then_plans_the_true_keys(
+        workdir, trained, tmp_path):
+    """Learned keys: the plans of each run's own final evaluation, bit for bit.  True keys:
+    the plans' waypoints are the tasks' reference windows at the key times; ξ is the plan
+    of gp_mean (won / lost 0 / 0); every success matches the scorer's."""
+    import csv
+
+    from hdiff.tasks import get_task
+
+    run_bench("true_keys", "--experiment", "hdiff", "--scale", "smoke", "--tasks",
+              "maze2d_umaze", "--methods", "hgpmp", "gp_mean", "diffuser_keycond",
+              "--seeds", "0", "--tracking-uri", f"sqlite:///{workdir / 'mlflow.db'}",
+              "--runs-dir", str(workdir / "runs"), "--n-tasks", "3", "--out", str(tmp_path))
+    with (tmp_path / "true_keys.csv").open() as fh:
+        rows = {(r["method"], r["keys"]): r for r in csv.DictReader(fh)}
+    assert set(rows) == {(m, k) for m in ("hgpmp", "gp_mean", "diffuser_keycond")
+                         for k in ("learned", "true")}
+    plans_dir = tmp_path / "plans" / "maze2d_umaze"
+    task = None
+    for method in ("hgpmp", "gp_mean", "diffuser_keycond"):
+        final = np.load(Path(trained[method]["out_dir"]) / "plans.npz")
+        learned = np.load(plans_dir / method / "seed0_learned.npz")
+        np.testing.assert_array_equal(learned["positions"], final["positions"])
+        true = dict(np.load(plans_dir / method / "seed0_true.npz"))
+        task = task or get_task(make_cfg(workdir, f"method={method}").task)
+        ref = task.eval_conditions(3)["reference"]
+        np.testing.assert_allclose(true["waypoints"], ref[:, task.spec.times[1:-1]])
+        for keys, plans in (("learned", dict(learned)), ("true", true)):
+            got = rows[method, keys]
+            assert float(got["success"]) == pytest.approx(
+                task.score(plans, closed_loop=False)["success_rate"])
+            truth = np.sqrt(((plans["positions"] - ref[..., :2]) ** 2).sum(-1).mean(-1))
+            assert float(got["plan_truth_rms"]) == pytest.approx(truth.mean(), rel=1e-5)
+    for keys in ("learned", "true"):
+        gp = rows["gp_mean", keys]
+        assert (gp["won"], gp["lost"], float(gp["plan_xi_rms"])) == ("0", "0", 0.0)
+        assert gp["xi_success"] == gp["success"]
+        assert rows["hgpmp", keys]["xi_success"] == gp["success"]   # the same ξ
+        assert rows["diffuser_keycond", keys]["xi_success"] == ""    # no prior
+    assert "| true |" in (tmp_path / "true_keys.md").read_text()
+    import runpy
+
+    from hdiff.cli.bench import BENCH_DIR
+
+    true_keys = runpy.run_path(str(BENCH_DIR / "true_keys.py"))["TrueKeys"]
+    cond = task.eval_conditions(3)
+    with pytest.raises(ValueError, match="other evaluation tasks"):
+        true_keys(task, cond, None).sample(cond["upper_cond"][::-1])
+    with pytest.raises(ValueError, match="no reference windows"):
+        true_keys(task, {k: v for k, v in cond.items() if k != "reference"}, None)
+
+
 def test_upper_level_samples_with_the_requested_number_of_calls(workdir, trained):
     """``upper_steps=k``: the upper denoiser runs k times (DDIM), and the keys it yields
     are used by the lower level; None: its full chain (smoke: 4 steps)."""
