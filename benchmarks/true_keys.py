@@ -16,9 +16,11 @@ evaluation tasks are planned twice through :func:`hdiff.pipeline.evaluate.plan_t
 Each plan is scored under the task's strict rule, and so is ξ, the GP posterior mean of
 the same keys (eq. 8; gp_mean's plan, no network call): the network's success against
 ξ's, won / lost plan by plan, the rms distance of plan and ξ to the true window, and the
-plan's distance from ξ.  The data row scores the windows themselves (the ceiling under
-the rule).  With true keys, whatever hgpmp loses against ξ is the lower network's; what
-ξ loses between true and learned keys is the upper level's.
+plan's distance from ξ.  The data column scores the windows themselves (the ceiling
+under the rule), and the plans are split by it: those that fail where their window
+passes, and those that succeed where it fails.  With true keys, whatever hgpmp loses
+against ξ is the lower network's; what ξ loses between true and learned keys is the
+upper level's.
 
 Writes ``true_keys.md``, ``true_keys.csv`` and every plan set (``plans/<task>/<method>/
 seed<k>_<keys>.npz``, with ``prior_positions`` = ξ) to ``--out``, and the numbers to an
@@ -50,7 +52,8 @@ from hdiff.tracking import client, get_or_create_experiment, log_file, log_metri
 KEY_SOURCES = ("learned", "true")
 COLUMNS = ["task", "method", "seed", "keys", "n_tasks", "success", "xi_success", "won",
            "lost", "plan_truth_rms", "xi_truth_rms", "plan_xi_rms", "keys_in_wall",
-           "data_success"]
+           "data_success", "fail_window_ok", "xi_fail_window_ok", "ok_window_fails",
+           "xi_ok_window_fails"]
 
 
 class TrueKeys(nn.Module):
@@ -100,17 +103,21 @@ def measure(planner, conditions, seed: int, keys: str) -> tuple[dict, dict]:
     plans = plan_tasks(planner, conditions, seed=seed)["plans"]
     truth = conditions["reference"][..., :2]
     ok = success(task, plans, plans["positions"])
+    data = success(task, plans, truth)
     row = {"keys": keys, "n_tasks": len(ok), "success": float(ok.mean()),
            "plan_truth_rms": float(rms(plans["positions"], truth).mean()),
            "keys_in_wall": float(task.score(plans, closed_loop=False)["waypoint_collision_rate"]),
-           "data_success": float(success(task, plans, truth).mean())}
+           "data_success": float(data.mean()), "fail_window_ok": int((~ok & data).sum()),
+           "ok_window_fails": int((ok & ~data).sum())}
     if "prior_positions" in plans:
         xi = plans["prior_positions"]
         xi_ok = success(task, plans, xi)
         row.update(xi_success=float(xi_ok.mean()), won=int((ok & ~xi_ok).sum()),
                    lost=int((~ok & xi_ok).sum()),
                    xi_truth_rms=float(rms(xi, truth).mean()),
-                   plan_xi_rms=float(rms(plans["positions"], xi).mean()))
+                   plan_xi_rms=float(rms(plans["positions"], xi).mean()),
+                   xi_fail_window_ok=int((~xi_ok & data).sum()),
+                   xi_ok_window_fails=int((xi_ok & ~data).sum()))
     return row, plans
 
 
@@ -131,15 +138,18 @@ def write(rows: list[dict], args, uri: str, source: str) -> list[Path]:
              "right and ξ wrong, and the reverse; rms in maze units (positions); true keys: "
              "each task's own window at the key times, K_y as trained.", "",
              "| task | method | seed | keys | success | ξ success | won / lost | plan − truth "
-             "rms | ξ − truth rms | plan − ξ rms | keys in wall | data |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "rms | ξ − truth rms | plan − ξ rms | keys in wall | data | fails where the "
+             "window passes: plan / ξ | succeeds where the window fails: plan / ξ |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         wl = "—" if r.get("won") is None else f"{r['won']} / {r['lost']}"
         lines.append(f"| {r['task']} | {method_label(r['method'])} | {r['seed']} | "
                      f"{r['keys']} | {r['success']:.2f} | {cell(r, 'xi_success', '.2f')} | "
                      f"{wl} | {r['plan_truth_rms']:.3f} | {cell(r, 'xi_truth_rms', '.3f')} | "
                      f"{cell(r, 'plan_xi_rms', '.3f')} | {r['keys_in_wall']:.2f} | "
-                     f"{r['data_success']:.2f} |")
+                     f"{r['data_success']:.2f} | {r['fail_window_ok']} / "
+                     f"{r.get('xi_fail_window_ok', '—')} | {r['ok_window_fails']} / "
+                     f"{r.get('xi_ok_window_fails', '—')} |")
     (out / "true_keys.md").write_text("\n".join(lines) + "\n")
     mlc = client(uri)
     exp = get_or_create_experiment("hdiff-bench", uri)

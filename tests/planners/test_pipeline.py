@@ -401,6 +401,11 @@ def test_bench_true_keys_reproduces_the_final_evaluation_then_plans_the_true_key
                 task.score(plans, closed_loop=False)["success_rate"])
             truth = np.sqrt(((plans["positions"] - ref[..., :2]) ** 2).sum(-1).mean(-1))
             assert float(got["plan_truth_rms"]) == pytest.approx(truth.mean(), rel=1e-5)
+            window_ok = task.score({**plans, "positions": ref[..., :2]}, closed_loop=False)
+            assert float(got["data_success"]) == pytest.approx(window_ok["success_rate"])
+            n_ok = round(3 * float(got["success"]))            # a split of the plans by it
+            assert n_ok == round(3 * float(got["data_success"])) + int(
+                got["ok_window_fails"]) - int(got["fail_window_ok"])
     for keys in ("learned", "true"):
         gp = rows["gp_mean", keys]
         assert (gp["won"], gp["lost"], float(gp["plan_xi_rms"])) == ("0", "0", 0.0)
