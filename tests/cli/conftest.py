@@ -36,7 +36,7 @@ def trained(tmp_path_factory) -> dict:
     way): its folders, run ids and the command's output."""
     root = tmp_path_factory.mktemp("cli")
     out = cli("hdiff-train", "experiment=smoke", "method=diffuser", "progress_bar=false",
-              *common(root))
+              "threads=1", *common(root))   # fixed threads: the same floats beside other jobs
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     from mlflow import MlflowClient
 

@@ -1,4 +1,8 @@
-"""The same command with the same seed trains the same model (in another store)."""
+"""The same command with the same seed trains the same model (in another store).
+
+Both runs fix ``threads=1``: with ``threads=null`` the count follows the hdiff jobs live
+on the machine (:mod:`hdiff.pipeline.fair_share`), and another thread count sums the
+same floats in another order (a first loss 6e-8 apart, seen beside training jobs)."""
 
 from __future__ import annotations
 
@@ -13,7 +17,7 @@ def test_same_seed_same_losses_and_weights(trained, tmp_path):
     args = [f"data_dir={trained['root'] / 'data'}",
             *[a for a in common(tmp_path) if not a.startswith("data_dir")]]
     out = cli("hdiff-train", "experiment=smoke", "method=diffuser", "progress_bar=false",
-              *args)
+              "threads=1", *args)
     assert out.returncode == 0, out.stderr[-3000:]
     mlc = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
     (run,) = mlc.search_runs([mlc.get_experiment_by_name("hdiff").experiment_id],
