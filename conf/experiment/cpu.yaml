@@ -13,6 +13,7 @@ upper:
   steps: 10000
   batch_size: 128
   lr: null         # null: experiment.lr
+  lr_schedule: constant   # constant | cosine (to 0 at upper.steps): hdiff/planners/module.py
   n_steps: 32
   prediction: eps  # eps | x0 (what the denoiser outputs); Maze2D: conf/experiment_task
   net: {kind: key_mlp, hidden: 256, n_blocks: 3}   # hdiff/nets/keynets.py (or kind: temporal_unet)

@@ -12,6 +12,7 @@ upper:
   steps: 100000
   batch_size: 128
   lr: null         # null: experiment.lr
+  lr_schedule: constant   # constant | cosine (to 0 at upper.steps): hdiff/planners/module.py
   n_steps: 64
   prediction: eps  # eps | x0 (what the denoiser outputs); Maze2D: conf/experiment_task
   net: {kind: key_transformer, width: 128, n_layers: 4, n_heads: 4}   # hdiff/nets/keynets.py (or kind: temporal_unet)

@@ -12,6 +12,7 @@ upper:
   steps: 4
   batch_size: 8
   lr: null         # null: experiment.lr
+  lr_schedule: constant   # constant | cosine (to 0 at upper.steps): hdiff/planners/module.py
   n_steps: 4
   prediction: eps  # eps | x0 (what the denoiser outputs); Maze2D: conf/experiment_task
   net: {kind: key_mlp, hidden: 32, n_blocks: 1}   # hdiff/nets/keynets.py (or kind: temporal_unet)

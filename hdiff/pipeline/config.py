@@ -7,6 +7,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from hdiff.pipeline.data import TRAIN_WINDOWS
+from hdiff.planners.module import LR_SCHEDULES
 from hdiff.planners.registry import planner_class
 
 PREDICTIONS = ("eps", "x0")
@@ -55,6 +56,10 @@ def validate(cfg: DictConfig) -> None:
     if up_pred not in PREDICTIONS:
         raise ValueError(f"experiment.upper.prediction must be one of {PREDICTIONS}, got "
                          f"{up_pred!r}.")
+    schedule = cfg.experiment.upper.get("lr_schedule", "constant")
+    if schedule not in LR_SCHEDULES:
+        raise ValueError(f"experiment.upper.lr_schedule must be one of {tuple(LR_SCHEDULES)}, "
+                         f"got {schedule!r}.")
     _check_sizes(cfg)
     for key, lr in (("experiment.lr", cfg.experiment.lr),
                     ("experiment.upper.lr", cfg.experiment.upper.get("lr"))):
@@ -119,14 +124,18 @@ def lower_config(cfg: DictConfig, stats: dict[str, Any]) -> dict[str, Any]:
 
 
 def upper_config(cfg: DictConfig, stats: dict[str, Any]) -> dict[str, Any]:
+    """The upper level's model config.  ``experiment.upper.lr_schedule`` enters it only when
+    it is not ``constant``, so the runs trained before the option keep their identity."""
     up = cfg.experiment.upper
     lr = cfg.experiment.lr if up.get("lr") is None else up.lr
+    optim = {"lr": float(lr), "ema": _container(cfg.experiment.ema)}
+    if up.get("lr_schedule", "constant") != "constant":
+        optim["lr_schedule"] = {"kind": str(up.lr_schedule), "steps": int(up.steps)}
     return {
         "task": _container(cfg.task),
         "model": {"net": _container(up.net), "n_steps": int(up.n_steps),
                   "cond_dim": int(up.cond_dim), "cond_hidden": int(up.cond_hidden),
                   "cond_freqs": int(up.get("cond_freqs", 0)),
                   "prediction": str(up.get("prediction", "eps"))},
-        "optim": {"lr": float(lr), "ema": _container(cfg.experiment.ema)},
-        "stats": stats, "seed": int(cfg.seed),
+        "optim": optim, "stats": stats, "seed": int(cfg.seed),
     }

@@ -1,9 +1,19 @@
 """What every diffusion LightningModule here shares: config as hyperparameters, the
-denoiser with its EMA copy (Diffuser's schedule), Adam, and a guarded loss log."""
+denoiser with its EMA copy (Diffuser's schedule), Adam with an optional learning-rate
+schedule, and a guarded loss log.
+
+Learning-rate schedules (``config["optim"]["lr_schedule"]``, absent: constant), as the
+factor on the base rate at optimiser step t of T::
+
+    constant:  1
+    cosine:    (1 + cos(pi * min(t, T) / T)) / 2       (1 at t = 0, 0 at t = T)
+"""
 
 from __future__ import annotations
 
 from typing import Any, ClassVar
+
+import math
 
 import lightning as L
 import torch
@@ -11,6 +21,18 @@ from omegaconf import OmegaConf
 
 from hdiff.nets import EMA
 from hdiff.tasks import Task, get_task
+
+
+def _constant(_step: int, _total: int) -> float:
+    return 1.0
+
+
+def _cosine(step: int, total: int) -> float:
+    return 0.5 * (1.0 + math.cos(math.pi * min(step, total) / total))
+
+
+#: factor on the base learning rate at optimiser step t of T (module docstring)
+LR_SCHEDULES = {"constant": _constant, "cosine": _cosine}
 
 
 class DiffusionModule(L.LightningModule):
@@ -42,4 +64,12 @@ class DiffusionModule(L.LightningModule):
         self.ema.update(self.denoiser, self.global_step)
 
     def configure_optimizers(self):
-        return torch.optim.Adam(self.denoiser.parameters(), lr=self.config["optim"]["lr"])
+        optim = self.config["optim"]
+        adam = torch.optim.Adam(self.denoiser.parameters(), lr=optim["lr"])
+        schedule = optim.get("lr_schedule")
+        if schedule is None:
+            return adam
+        factor, total = LR_SCHEDULES[schedule["kind"]], int(schedule["steps"])
+        scheduler = torch.optim.lr_scheduler.LambdaLR(adam, lambda t: factor(t, total))
+        return {"optimizer": adam,
+                "lr_scheduler": {"scheduler": scheduler, "interval": "step", "frequency": 1}}
