@@ -11,9 +11,8 @@ factor on the base rate at optimiser step t of T::
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
-
 import math
+from typing import Any, ClassVar
 
 import lightning as L
 import torch
