@@ -20,6 +20,8 @@ upper:
   cond_dim: 64
   cond_hidden: 128
   cond_freqs: 0      # Fourier features of the task vector (hdiff/nets/encoders.py MLP); 0: none
+  report: {n_windows: 1000, samples_per_window: 4, every: 0}   # held-out figures after training;
+                                      # every: also every N steps (upper_curve/*; 0: none)
 eval: {every: 500, n_tasks: 10, final_tasks: 100, closed_loop: true, curve_points: 0}   # curve_points: the saved training-efficiency points (0: none)
 checkpoint_every: 500
 log_every: 50

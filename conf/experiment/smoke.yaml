@@ -19,6 +19,8 @@ upper:
   cond_dim: 16
   cond_hidden: 32
   cond_freqs: 0      # Fourier features of the task vector (hdiff/nets/encoders.py MLP); 0: none
+  report: {n_windows: 1000, samples_per_window: 4, every: 0}   # held-out figures after training;
+                                      # every: also every N steps (upper_curve/*; 0: none)
 eval: {every: 3, n_tasks: 2, final_tasks: 3, closed_loop: false, curve_points: 0}   # curve_points: the saved training-efficiency points (0: none)
 checkpoint_every: 3
 log_every: 1

@@ -1,7 +1,8 @@
 """Training callbacks: periodic evaluation on a fixed small task set (monitoring), the
 training-efficiency points on the final evaluation's tasks (saved models, ``curve/*``),
-Ctrl-C between steps, ``last.ckpt`` for resuming, metrics at their own step after it,
-progress lines for logs, and the fair share of the cores while other jobs come and go."""
+the upper level's budget curve on held-out windows (``upper_curve/*``), Ctrl-C between
+steps, ``last.ckpt`` for resuming, metrics at their own step after it, progress lines for
+logs, and the fair share of the cores while other jobs come and go."""
 
 from __future__ import annotations
 
@@ -103,6 +104,49 @@ def evaluate_point(planner, n_tasks: int, seed: int, closed_loop: bool) -> dict[
     result = plan_tasks(planner, conditions, seed=seed)
     return {k.replace("eval/", "curve/", 1): v
             for k, v in metrics_of(planner, result, closed_loop=closed_loop).items()}
+
+
+class UpperCurveCallback(L.Callback):
+    """Every ``every`` optimiser steps and after the last, the upper level's held-out
+    figures (:func:`hdiff.pipeline.upper_report.curve_metrics`: waypoint sets in a wall,
+    polylines across one, position error against the straight line's ...) with the EMA
+    weights, logged as ``upper_curve/<metric>`` at that step and printed: whether a
+    budget was enough, from one run (``experiment.upper.report.every``)."""
+
+    def __init__(self, every: int, data_dir, n_windows: int, samples_per_window: int,
+                 seed: int):
+        from pathlib import Path
+
+        self.every, self.data_dir = int(every), Path(data_dir)
+        self.n_windows, self.per_window = int(n_windows), int(samples_per_window)
+        self.seed = int(seed)
+        self.done: set[int] = set()
+
+    def on_train_batch_start(self, trainer, module, *_args) -> None:
+        """Step k's point is taken when batch k + 1 starts, after step k's EMA update."""
+        if trainer.global_step % self.every == 0:
+            self._point(trainer, module)
+
+    def on_train_end(self, trainer, module) -> None:
+        self._point(trainer, module)
+
+    def _point(self, trainer, module) -> None:
+        from hdiff.pipeline.upper_report import curve_metrics
+
+        step = trainer.global_step
+        if (step == 0 or step in self.done or trainer.logger is None
+                or not trainer.is_global_zero):
+            return
+        self.done.add(step)
+        was_training = module.training
+        module.eval()
+        metrics = curve_metrics(module, self.data_dir, self.n_windows, self.per_window,
+                                self.seed)
+        module.train(was_training)
+        trainer.logger.log_metrics(metrics, step=step)
+        print(f"[hdiff] upper level at step {step}, {self.n_windows} held-out windows: "
+              + ", ".join(f"{k.split('/', 1)[1]}={v:.3g}" for k, v in metrics.items()),
+              flush=True)
 
 
 class StopBetweenSteps(L.Callback):

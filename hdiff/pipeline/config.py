@@ -81,7 +81,9 @@ def validate(cfg: DictConfig) -> None:
 SIZES = {"experiment.steps": 1, "experiment.batch_size": 1, "experiment.upper.batch_size": 1,
          "experiment.checkpoint_every": 0, "experiment.log_every": 1,
          "experiment.num_workers": 0, "experiment.upper.cond_freqs": 0,
-         "experiment.eval.every": 0, "experiment.eval.curve_points": 0, "threads": 1}
+         "experiment.eval.every": 0, "experiment.eval.curve_points": 0,
+         "experiment.upper.report.n_windows": 1, "experiment.upper.report.samples_per_window": 1,
+         "experiment.upper.report.every": 0, "threads": 1}
 
 
 def _check_sizes(cfg: DictConfig) -> None:

@@ -35,6 +35,7 @@ from hdiff.pipeline.callbacks import (
     LogProgress,
     StepAlignedLogging,
     StopBetweenSteps,
+    UpperCurveCallback,
     curve_steps,
 )
 from hdiff.pipeline.config import lower_config, upper_config, validate
@@ -42,7 +43,12 @@ from hdiff.pipeline.data import load_dataset, lower_windows
 from hdiff.pipeline.evaluate_run import evaluate_and_log, resolve_model, selection_tag
 from hdiff.pipeline.reuse import adopt, source_config
 from hdiff.pipeline.sweep import exclusive, sweep_parent
-from hdiff.pipeline.upper_report import complete_calibration, report_upper, rule_upper
+from hdiff.pipeline.upper_report import (
+    complete_calibration,
+    report_size,
+    report_upper,
+    rule_upper,
+)
 from hdiff.planners import checkpoints
 from hdiff.planners.registry import planner_class
 from hdiff.planners.rule_upper import is_rule
@@ -230,7 +236,8 @@ def train_callbacks(module, cfg, role: str, exp: dict[str, Any], run_dir: Path,
                     upper_ref: dict | None = None) -> list[L.Callback]:
     """Checkpoints, Ctrl-C, step-aligned logging, evaluation (the 10-task monitor every
     ``experiment.eval.every`` steps; with ``experiment.eval.curve_points`` the saved
-    training-efficiency points), fair share and progress."""
+    training-efficiency points; an upper level with ``experiment.upper.report.every`` its
+    held-out budget curve), fair share and progress."""
     callbacks: list[L.Callback] = [
         StopBetweenSteps(),
         LastCheckpoint(run_dir / "checkpoints", exp["checkpoint_every"], resume_command()),
@@ -244,6 +251,11 @@ def train_callbacks(module, cfg, role: str, exp: dict[str, Any], run_dir: Path,
             curve_steps(int(exp["steps"]), points), int(exp["eval"]["final_tasks"]),
             int(cfg.seed), bool(exp["eval"].get("closed_loop", False)), run_dir / "curve",
             upper_ref))
+    every = int(exp["upper"].get("report", {}).get("every", 0))
+    if role == "upper" and every > 0:
+        n_windows, per_window = report_size(cfg)
+        callbacks.append(UpperCurveCallback(every, cfg.data_dir, n_windows, per_window,
+                                            int(cfg.seed)))
     if fair_share.fixed_threads(cfg.get("threads")) is None:
         callbacks.append(FairShare())
     bar = _progress(cfg)

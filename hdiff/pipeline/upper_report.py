@@ -39,10 +39,11 @@ NEIGHBOUR_POOL, NEIGHBOURS = 60000, 64
 
 
 def assess_upper(upper, data_dir: Path, n_windows: int = 1000, samples_per_window: int = 4,
-                 seed: int = 0, sample_steps: int | None = None, eta: float = 1.0
-                 ) -> tuple[dict[str, float], dict[str, Any] | None]:
+                 seed: int = 0, sample_steps: int | None = None, eta: float = 1.0,
+                 neighbours: bool = True) -> tuple[dict[str, float], dict[str, Any] | None]:
     """(metrics, calibration) of ``upper`` on held-out windows (see the module docstring),
-    sampled with its full chain or ``sample_steps`` DDIM calls of noise scale ``eta``."""
+    sampled with its full chain or ``sample_steps`` DDIM calls of noise scale ``eta``;
+    ``neighbours=False`` leaves out the nearest-demonstration figures and calibration."""
     items = sample_items(upper.task.dataset(Path(data_dir), "val"), n_windows, seed)
     n = len(items["upper_cond"])
     cond = np.repeat(items["upper_cond"], samples_per_window, axis=0)
@@ -51,7 +52,7 @@ def assess_upper(upper, data_dir: Path, n_windows: int = 1000, samples_per_windo
     samples = flat.reshape(n, samples_per_window, *flat.shape[1:])
     metrics, calibration = upper.task.upper_report(samples, items)
     features = upper.task.neighbour_features
-    if calibration is not None and features(items["upper_cond"]) is not None:
+    if neighbours and calibration is not None and features(items["upper_cond"]) is not None:
         demos = demonstrated_keys(upper.task, Path(data_dir), items["upper_cond"], seed)
         more, calibration["nearest"] = upper.task.nearest_calibration(samples, items, demos)
         metrics.update(more)
@@ -72,11 +73,26 @@ def demonstrated_keys(task, data_dir: Path, cond: np.ndarray, seed: int = 0) -> 
     return pool["upper_target"][np.asarray(idx).reshape(len(cond), k)]
 
 
+def report_size(cfg: DictConfig) -> tuple[int, int]:
+    """(held-out windows, key sets per window) of ``experiment.upper.report``."""
+    rep = cfg.experiment.upper.get("report", {})
+    return int(rep.get("n_windows", 1000)), int(rep.get("samples_per_window", 4))
+
+
+def curve_metrics(upper, data_dir: Path, n_windows: int, samples_per_window: int,
+                  seed: int) -> dict[str, float]:
+    """``upper_curve/<metric>``: the summary figures of :func:`assess_upper` (no per-key
+    errors, no neighbour search) on the same held-out windows and sampler seed as the
+    final report, for the upper level's budget curve (``experiment.upper.report.every``)."""
+    metrics, _ = assess_upper(upper, data_dir, n_windows, samples_per_window, seed,
+                              neighbours=False)
+    return {f"upper_curve/{k}": v for k, v in metrics.items() if "_error_" not in k}
+
+
 def report_upper(upper, cfg: DictConfig, mlc, run_id: str) -> None:
     """Assess ``upper``, log ``upper/*`` metrics and ``calibration.json`` to its run and
     keep the calibration in its config (exported with the model)."""
-    rep = cfg.experiment.upper.get("report", {})
-    n_windows, per_window = int(rep.get("n_windows", 1000)), int(rep.get("samples_per_window", 4))
+    n_windows, per_window = report_size(cfg)
     print(f"[hdiff] measuring the upper level on {n_windows} held-out windows, {per_window} "
           "key sets each ...", flush=True)
     metrics, calibration = assess_upper(upper.eval(), Path(cfg.data_dir), n_windows,
@@ -104,8 +120,7 @@ def complete_calibration(upper, model: Path, cfg: DictConfig, run_id: str) -> No
     from hdiff.planners import checkpoints
     from hdiff.tracking import client, resolve_tracking_uri
 
-    rep = cfg.experiment.upper.get("report", {})
-    n_windows, per_window = int(rep.get("n_windows", 1000)), int(rep.get("samples_per_window", 4))
+    n_windows, per_window = report_size(cfg)
     print(f"[hdiff] adding the nearest-key, median and error-set calibrations to upper run "
           f"{run_id} ({n_windows} held-out windows) ...", flush=True)
     _, fresh = assess_upper(upper.eval(), Path(cfg.data_dir), n_windows, per_window,

@@ -54,7 +54,7 @@ def test_a_subtree_replaced_with_tilde_and_plus_is_accepted(trained):
 def test_every_plus_override_of_the_sweeps_and_docs_passes_the_check():
     check_keys(["~experiment.upper.net", "+experiment.upper.net={kind: key_transformer,"
                       " width: 128, n_layers: 3, n_heads: 4}", "+experiment.diffusion_steps=8",
-                      "+experiment.upper.report.n_windows=100", "++experiment.steps=5",
+                      "experiment.upper.report.n_windows=100", "++experiment.steps=5",
                       "+hydra/launcher=joblib", "ablation=fixed_ky"], "train")
     with pytest.raises(ValueError, match="experiment.upper.net has no 'widht'"):
         check_keys(["+experiment.upper.net.widht=3"], "train")

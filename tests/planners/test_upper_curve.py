@@ -1,0 +1,66 @@
+"""The upper level's held-out budget curve (``experiment.upper.report.every``;
+hdiff/pipeline/callbacks.py ``UpperCurveCallback``): a real smoke ``hdiff-train`` logs
+``upper_curve/*`` at every N-th step and the last, its last point is the final report's
+(the same windows, weights and sampler seed), it leaves the run identity alone, and a bad
+value is refused by name."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from hdiff.cli import CONF_DIR
+from hdiff.pipeline.config import upper_config, validate
+
+os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+TRAIN = str(Path(sys.executable).parent / "hdiff-train")
+
+
+def compose_train(*over: str):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose("train", overrides=["task=maze2d_umaze", "experiment=smoke",
+                                           "method=gp_mean", *over])
+
+
+def test_the_curve_is_off_by_default_and_outside_the_identity():
+    plain, curved = compose_train(), compose_train("experiment.upper.report.every=2")
+    assert plain.experiment.upper.report.every == 0
+    assert upper_config(plain, {}) == upper_config(curved, {})
+
+
+def test_a_negative_period_is_refused_by_name():
+    with pytest.raises(ValueError, match=r"experiment.upper.report.every must be an integer "
+                                         r">= 0, got -1"):
+        validate(compose_train("experiment.upper.report.every=-1"))
+
+
+def test_a_smoke_training_logs_the_curve_and_ends_on_the_final_report(tmp_path):
+    store = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    cmd = [TRAIN, "task=maze2d_umaze", "experiment=smoke", "method=gp_mean",
+           "experiment.upper.steps=5", "experiment.upper.report.every=2",
+           "experiment.upper.report.n_windows=40", f"data_dir={tmp_path / 'data'}",
+           f"runs_dir={tmp_path / 'runs'}", f"tracking_uri={store}", "threads=1",
+           "experiment.auto_datagen=true", "progress_bar=false"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    for step in (2, 4, 5):
+        assert f"[hdiff] upper level at step {step}, 40 held-out windows: " in done.stdout
+
+    from mlflow import MlflowClient
+
+    mlc = MlflowClient(store)
+    (upper,) = mlc.search_runs([mlc.get_experiment_by_name("hdiff").experiment_id],
+                               filter_string="tags.`hdiff.role` = 'upper'")
+    final = upper.data.metrics
+    for name in ("waypoint_collision_rate", "segment_collision_rate", "pos_error",
+                 "line_error"):
+        history = mlc.get_metric_history(upper.info.run_id, f"upper_curve/{name}")
+        assert sorted(m.step for m in history) == [2, 4, 5], name
+        last = max(history, key=lambda m: m.step).value
+        assert last == pytest.approx(final[f"upper/{name}"], rel=1e-9, abs=1e-12), name
+    assert not any(k.startswith("upper_curve/pos_error_") for k in final)
