@@ -11,6 +11,9 @@ every job's ``plans.npz``;
 with its numbers in ``monitor_curves.csv``; ``training_efficiency.png/.pdf``,
 ``training_efficiency.csv`` and ``steps_to_threshold.md`` from the saved 100-task points
 (:mod:`analysis.efficiency`, runs trained with ``experiment.eval.curve_points``);
+``upper_curve`` (``.md``/``.tex``/``.csv``/``.png``/``.pdf``: the upper levels' held-out
+figures over training, :mod:`analysis.upper_curve`, upper levels trained with
+``experiment.upper.report.every``);
 per task ``velocity_consistency_<task>``, ``samples_<task>`` and
 ``denoising_<task>`` (``.png``/``.pdf``); and ``report.md``, which gathers all of them.
 A part that cannot be made (no runs for it yet, an artifact missing) is skipped with a note
@@ -51,9 +54,11 @@ from analysis.table_success import success_table
 from analysis.table_towers import has_towers, towers_table
 from analysis.table_velocity import per_plan_velocity_mae, velocity_table
 from analysis.tables import Table
+from analysis.upper_curve import write_upper_curves
 from hdiff.tracking import client, log_file
 
-PARTS = ("table1", "table2", "curves", "training_efficiency", "qualitative", "ablations")
+PARTS = ("table1", "table2", "curves", "training_efficiency", "upper_curve", "qualitative",
+         "ablations")
 ARTIFACT_DIR = "report"
 
 
@@ -222,6 +227,13 @@ def build_report(runs: RunSet, out_dir: str | Path, what: Sequence[str] = PARTS,
             report.figures += [p for p in paths if p.suffix == ".png"]
             report.files += paths
             report.notes += notes
+        if "upper_curve" in parts:
+            paths, notes, table = write_upper_curves(runs, report.out_dir)
+            if table is not None:
+                _table(report, table)
+            report.figures += [p for p in paths if p.suffix == ".png"]
+            report.files += paths
+            report.notes += notes
         if "qualitative" in parts:
             _qualitative(runs, cache, report)
         if plans_dir is not None:
@@ -245,7 +257,7 @@ def write_index(runs: RunSet, report: Report) -> Path:
     if runs.parent_run_id:
         lines += [f"Sweep parent run: `{runs.parent_run_id}`.", ""]
     for name in ("table1", "diagnostics", "closed_loop", "executed", "towers", "table2",
-                 "ablations"):
+                 "ablations", "upper_curve"):
         if name in report.tables:
             lines += [report.tables[name].to_markdown(), ""]
     if report.figures:

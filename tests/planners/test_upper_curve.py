@@ -1,11 +1,13 @@
 """The upper level's held-out budget curve (``experiment.upper.report.every``;
 hdiff/pipeline/callbacks.py ``UpperCurveCallback``): a real smoke ``hdiff-train`` logs
 ``upper_curve/*`` at every N-th step and the last, its last point is the final report's
-(the same windows, weights and sampler seed), it leaves the run identity alone, and a bad
-value is refused by name."""
+(the same windows, weights and sampler seed), ``hdiff-report --what upper_curve`` turns it
+into a table, a CSV and a figure, it leaves the run identity alone, and a bad value is
+refused by name."""
 
 from __future__ import annotations
 
+import csv
 import os
 import subprocess
 import sys
@@ -19,6 +21,7 @@ from hdiff.pipeline.config import upper_config, validate
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 TRAIN = str(Path(sys.executable).parent / "hdiff-train")
+REPORT = str(Path(sys.executable).parent / "hdiff-report")
 
 
 def compose_train(*over: str):
@@ -64,3 +67,22 @@ def test_a_smoke_training_logs_the_curve_and_ends_on_the_final_report(tmp_path):
         last = max(history, key=lambda m: m.step).value
         assert last == pytest.approx(final[f"upper/{name}"], rel=1e-9, abs=1e-12), name
     assert not any(k.startswith("upper_curve/pos_error_") for k in final)
+
+    out = tmp_path / "report"
+    done = subprocess.run([REPORT, "--tracking-uri", store, "--experiment", "hdiff", "--what",
+                           "upper_curve", "--out", str(out)], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    with (out / "upper_curve.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["step"]) for r in rows] == [2, 4, 5]
+    assert {r["upper_run"] for r in rows} == {upper.info.run_id}
+    last = rows[-1]
+    assert float(last["waypoint_collision_rate"]) == pytest.approx(
+        final["upper/waypoint_collision_rate"])
+    assert float(last["pos_ratio"]) == pytest.approx(
+        final["upper/pos_error"] / final["upper/line_error"])
+    assert (out / "upper_curve.png").stat().st_size > 0 and (out / "upper_curve.pdf").exists()
+    table = (out / "upper_curve.md").read_text()
+    assert "| Maze2D U-Maze | 0 | 5 |" in table or "| 0 | 5 |" in table
+    assert "![upper_curve](upper_curve.png)" in (out / "report.md").read_text()
