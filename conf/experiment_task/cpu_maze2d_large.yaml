@@ -9,8 +9,10 @@
 # large's default").  40k steps took 105-135 min here at one thread beside other jobs.
 # A cosine decay of the rate (ablation=upper_cosine_lr: 13.9 % at 40k) and lr 2e-3 (15.9 %
 # at 20k) did not replace steps (results/cpu/README.md, "The large upper level's learning
-# rate").  The old 20k budget is `ablation=upper_steps_20k`.  The lower levels keep
-# cpu.yaml's schedule.
+# rate").  One 80k-step run with its held-out curve (experiment.upper.report.every) stays
+# at 11.4-13.1 % past 40k (12.3 % at 80k) (results/cpu/README.md, "Large's upper level to 80k steps"):
+# past 40k it learns slowly.  The old 20k budget is `ablation=upper_steps_20k`.
+# The lower levels keep cpu.yaml's schedule.
 upper:
   steps: 40000
   lr: 1.0e-3
