@@ -12,6 +12,8 @@
 # rate").  One 80k-step run with its held-out curve (experiment.upper.report.every) stays
 # at 11.4-13.1 % past 40k (12.3 % at 80k) (results/cpu/README.md, "Large's upper level to 80k steps"):
 # past 40k it learns slowly.  The old 20k budget is `ablation=upper_steps_20k`.
+# Twice the depth (ablation=upper_deep, 8 layers) reached 11.1 % at 20k steps in the pilot
+# loop (4 layers 18.3 %; docs/maze2d.md, "Depth, not width"); not yet run in the pipeline.
 # The lower levels keep cpu.yaml's schedule.
 upper:
   steps: 40000

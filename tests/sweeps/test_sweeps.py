@@ -196,7 +196,8 @@ def test_maze_cpu_upper_levels_are_set_per_maze():
     """conf/experiment_task/cpu_maze2d_{medium,large}.yaml: their upper levels are the
     KeyTransformer, predict x0, see Fourier features of start and goal and train 10k / 40k
     steps at lr 1e-3 (chosen on held-out windows, results/cpu/README.md); the
-    upper_steps_{20k,40k} ablations set other budgets and nothing else; umaze keeps
+    upper_steps_{20k,40k} ablations set other budgets and nothing else, upper_deep 8
+    transformer layers and nothing else; umaze keeps
     cpu.yaml's eps key-MLP upper level, so its Table I runs stay valid; the lower levels are
     cpu.yaml's on every maze."""
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
@@ -222,6 +223,16 @@ def test_maze_cpu_upper_levels_are_set_per_maze():
             assert budget.experiment.upper.steps == int(other[:-1]) * 1000 != steps
             assert upper_config(budget, {})["model"] == up["model"]
             assert lower_config(budget, {}) == lower_config(cfg, {})
+        deep = compose("train", overrides=["task=maze2d_large", "experiment=cpu",
+                                           "method=hgpmp", "ablation=upper_deep"])
+        validate(deep)           # 8 layers, width and everything else as large's default
+        net = build_net(deep.experiment.upper.net, length=8, channels=4, cond_dim=64)
+        assert isinstance(net, KeyTransformer) and len(net.encoder.layers) == 8
+        assert net.inp.out_features == 128
+        assert {k: v for k, v in upper_config(deep, {})["model"].items() if k != "net"} == \
+            {k: v for k, v in up["model"].items() if k != "net"}
+        assert deep.experiment.upper.steps == 40000
+        assert lower_config(deep, {}) == lower_config(cfg, {})
         for bad, match in (("experiment.upper.prediction=v", "experiment.upper.prediction"),
                            ("experiment.upper.cond_freqs=-1", "experiment.upper.cond_freqs")):
             cfg = compose("train", overrides=["task=maze2d_medium", "experiment=cpu", bad])
