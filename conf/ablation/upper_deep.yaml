@@ -2,10 +2,11 @@
 # The upper level's key transformer with 8 layers instead of 4, width and all else kept
 # (issue 19, item 2: the network the upper level needs on large, whose 4-layer transformer
 # stays at 11.4-13.1 % of held-out sets with a waypoint in a wall from 40k to 80k steps).
-# Measured so far only in the upper-level pilot loop (hdiff-bench upper_level, large,
+# Measured in the upper-level pilot loop (hdiff-bench upper_level, large,
 # seed 0, 500 held-out windows x 2; results/cpu/upper_level/large_transformer_l8.csv,
 # docs/maze2d.md, "Depth, not width"): 25.7 / 16.1 / 11.1 % at 5k / 10k / 20k steps against
-# the 4-layer net's 36.5 / 27.0 / 18.3 %; not yet in Table I.  It costs about 2x the 4-layer
+# the 4-layer net's 36.5 / 27.0 / 18.3 %; in the pipeline (large, seed 0, 1000 windows x 4)
+# 17.7 % at 10k steps against 27.6 %; not yet in Table I.  It costs about 2x the 4-layer
 # net per step.  Meant for medium and large; on umaze it replaces the eps key MLP.
 ablation_name: upper_deep
 experiment:
