@@ -13,9 +13,9 @@
 # at 11.4-13.1 % past 40k (12.3 % at 80k) (results/cpu/README.md, "Large's upper level to 80k steps"):
 # past 40k it learns slowly.  The old 20k budget is `ablation=upper_steps_20k`.
 # Twice the depth (ablation=upper_deep, 8 layers) reached 11.1 % at 20k steps in the pilot
-# loop (4 layers 18.3 %; docs/maze2d.md, "Depth, not width"), and 11.0 % at 20k in the
-# pipeline (seed 0, results/cpu/upper_deep_large/), with gp_mean / hgpmp 78 / 75 on the test
-# tasks against this default's 79 / 78: not in Table I.
+# loop (4 layers 18.3 %; docs/maze2d.md, "Depth, not width"), and 11.0 / 10.1 % at 20k in the
+# pipeline (seeds 0 / 1, results/cpu/upper_deep_large/), with gp_mean / hgpmp 79.0 / 77.0 on
+# the test tasks against this default's 76.0 / 75.5 on those seeds: not in Table I.
 # The lower levels keep cpu.yaml's schedule.
 upper:
   steps: 40000
