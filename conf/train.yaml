@@ -18,6 +18,7 @@ runs_dir: runs              # checkpoints and model files: <runs_dir>/<run id>/
 upper_run: null             # reuse an upper level: its run id or planner.pt path
 reuse_weights: true         # EDMP evaluates a finished identical Diffuser network instead of training one (hdiff/pipeline/reuse.py)
 resume: false               # continue the newest unfinished run of this config
+extend_upper: false         # a new upper level continues the finished one of this config at fewer steps (hdiff/pipeline/extend.py)
 sweep: null                 # set by sweeps/*.yaml: tags runs and links them to a parent run
 progress_bar: auto          # auto: a RichProgressBar only on a terminal, else plain lines
 progress_every_s: 20        # seconds between two plain progress lines (no terminal)

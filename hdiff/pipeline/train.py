@@ -5,6 +5,8 @@ Every model trains in its own MLflow run, tagged ``hdiff.task/method/seed/scale/
 the run in ``<runs_dir>/<run id>/``.  ``resume=true`` continues the newest unfinished run
 with the same identity from its ``last.ckpt`` (and skips a finished one); a finished upper
 level of the same task, seed and scale is always reused, so KeyCond and hgpmp share it.
+``extend_upper=true`` lets a new upper level continue a shorter finished one
+(:mod:`hdiff.pipeline.extend`).
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from hdiff.pipeline.callbacks import (
 from hdiff.pipeline.config import lower_config, upper_config, validate
 from hdiff.pipeline.data import load_dataset, lower_windows
 from hdiff.pipeline.evaluate_run import evaluate_and_log, resolve_model, selection_tag
+from hdiff.pipeline.extend import EXTENDS, copy_history, shorter_twin
 from hdiff.pipeline.reuse import adopt, source_config
 from hdiff.pipeline.sweep import exclusive, sweep_parent
 from hdiff.pipeline.upper_report import (
@@ -145,6 +148,11 @@ def _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir) -> dict[st
         if last.is_file():
             run_id, ckpt = previous.info.run_id, str(last)
             print(f"[hdiff] resuming {role} run {run_id} from {last}")
+    twin = None
+    if ckpt is None and role == "upper" and cfg.get("extend_upper", False):
+        twin = _shorter_twin(module, cfg, exp, uri, exp_id, runs_dir)
+        if twin is not None:
+            ckpt = str(twin[1])
     if global_rank() > 0:
         return _follow(module, cfg, role, dataset, exp, runs_dir, ckpt,
                        lambda: find_run(uri, exp_id, ident))
@@ -165,8 +173,11 @@ def _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir) -> dict[st
         experiment_name=cfg.mlflow_experiment, tracking_uri=uri, run_id=run_id,
         run_name=f"{cfg.task.name}/{method}/s{cfg.seed}/{exp['name']}",
         tags={k: str(v) for k, v in tags.items()})
+    new = run_id is None
     run_id = logger.run_id
-    if ckpt is None:
+    if twin is not None:
+        _adopt_history(logger.experiment, uri, twin[0], run_id)
+    if new:
         params = flatten_config({"config": {k: v for k, v in module.config.items()
                                             if k != "stats"}, "experiment": exp})
         log_params(logger.experiment, run_id, params)
@@ -190,6 +201,31 @@ def _fit(module, cfg, role, dataset, upper_ref, exp, ident, runs_dir) -> dict[st
     for path in (model, checkpoints.checksum_path(model)):
         log_file(logger.experiment, run_id, path, "model")
     return {"run_id": run_id, "model": str(model), "reused": False}
+
+
+def _shorter_twin(module, cfg, exp: dict[str, Any], uri: str, exp_id: str, runs_dir: Path):
+    """``extend_upper=true``: the finished shorter run this upper level continues and its
+    ``last.ckpt`` (:mod:`hdiff.pipeline.extend`), or None."""
+    def identity_at(k: int) -> str:
+        return identity(module.config, "upper", {**exp, "upper": {**exp["upper"], "steps": k}})
+
+    tags = {f"{TAG}task": cfg.task.name, f"{TAG}seed": cfg.seed, f"{TAG}scale": exp["name"],
+            f"{TAG}role": "upper"}
+    steps = int(exp["upper"]["steps"])
+    twin = shorter_twin(uri, exp_id, tags, steps, identity_at, runs_dir)
+    if twin is not None:
+        k = twin[0].data.params["experiment.upper.steps"]
+        print(f"[hdiff] extending upper run {twin[0].info.run_id} ({k} steps) to {steps} "
+              f"steps from {twin[1]}")
+    return twin
+
+
+def _adopt_history(mlc, uri: str, source, run_id: str) -> None:
+    """Tag ``run_id`` as the extension of ``source`` and copy in its training history."""
+    retry_locked(lambda: mlc.set_tag(run_id, EXTENDS, source.info.run_id))
+    n = copy_history(uri, source.info.run_id, run_id,
+                     int(source.data.params["experiment.upper.steps"]))
+    print(f"[hdiff] copied {n} metric points of run {source.info.run_id}")
 
 
 def reusable(module, cfg, role: str, exp: dict[str, Any], uri: str, exp_id: str,

@@ -86,3 +86,53 @@ def test_a_smoke_training_logs_the_curve_and_ends_on_the_final_report(tmp_path):
     table = (out / "upper_curve.md").read_text()
     assert "| Maze2D U-Maze | 0 | 5 |" in table or "| 0 | 5 |" in table
     assert "![upper_curve](upper_curve.png)" in (out / "report.md").read_text()
+
+
+def test_extend_upper_continues_a_shorter_run_into_one_curve(tmp_path):
+    """``extend_upper=true`` (hdiff/pipeline/extend.py): a 6-step upper level restores the
+    finished 4-step one and trains on; its history reads as one 6-step run, its point at
+    step 4 repeats the source's (an exact restore), and the source is left as it was."""
+    from mlflow import MlflowClient
+
+    from hdiff.pipeline.train import run_training
+
+    store = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    common = ("experiment.upper.report.every=2", "experiment.upper.report.n_windows=40",
+              f"data_dir={tmp_path / 'data'}", f"runs_dir={tmp_path / 'runs'}",
+              f"tracking_uri={store}", "experiment.auto_datagen=true", "progress_bar=false",
+              "experiment.eval.final_tasks=0")
+    short = run_training(compose_train(*common))["upper_run_id"]
+    long = run_training(compose_train(*common, "experiment.upper.steps=6",
+                                      "extend_upper=true"))["upper_run_id"]
+    assert long != short
+    mlc = MlflowClient(store)
+    assert mlc.get_run(long).data.tags["hdiff.extends"] == short
+    assert "hdiff.extends" not in mlc.get_run(short).data.tags
+    loss = [m.step for m in mlc.get_metric_history(long, "upper/loss")]
+    assert sorted(loss) == [0, 1, 2, 3, 4, 5]                   # once each, as one run
+    assert [m.step for m in mlc.get_metric_history(short, "upper/loss")] == [0, 1, 2, 3]
+    for name in ("waypoint_collision_rate", "pos_error"):
+        src = {m.step: m.value for m in mlc.get_metric_history(short, f"upper_curve/{name}")}
+        ext = {m.step: m.value for m in mlc.get_metric_history(long, f"upper_curve/{name}")}
+        assert sorted(src) == [2, 4] and sorted(ext) == [2, 4, 6], name
+        assert ext[2] == src[2] and ext[4] == pytest.approx(src[4], rel=1e-9, abs=1e-12)
+    import torch
+
+    ckpt = torch.load(tmp_path / "runs" / long / "checkpoints" / "last.ckpt",
+                      weights_only=False, map_location="cpu")
+    assert ckpt["global_step"] == 6
+    again = run_training(compose_train(*common, "experiment.upper.steps=6",
+                                       "extend_upper=true"))["upper_run_id"]
+    assert again == long                                         # finished: reused as is
+
+
+def test_a_cosine_rate_has_no_shorter_twin():
+    """The cosine rate's length is part of the config, so its identity at fewer steps is
+    another run's: ``extend_upper`` never continues one."""
+    from hdiff.pipeline.train import identity
+
+    cfg = compose_train("experiment.upper.lr_schedule=cosine", "experiment.upper.steps=6")
+    exp = {"upper": {"steps": 4, "batch_size": 8}, "batch_size": 8}
+    shorter = compose_train("experiment.upper.lr_schedule=cosine", "experiment.upper.steps=4")
+    assert (identity(upper_config(cfg, {}), "upper", exp)
+            != identity(upper_config(shorter, {}), "upper", exp))
