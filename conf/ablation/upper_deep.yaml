@@ -7,8 +7,10 @@
 # docs/maze2d.md, "Depth, not width"): 25.7 / 16.1 / 11.1 % at 5k / 10k / 20k steps against
 # the 4-layer net's 36.5 / 27.0 / 18.3 %; in the pipeline (large, seed 0, 1000 windows x 4)
 # 17.7 / 11.0 % at 10k / 20k steps against 27.6 / 19.3 % (13.0 % at 40k; seed 1: 10.1 % at 20k),
-# with gp_mean / hgpmp 79.0 / 77.0 on the test tasks over seeds 0-1 against 76.0 / 75.5
-# (results/cpu/upper_deep_large/, 20k steps via experiment.upper.steps=20000); not in Table I.  It costs about 2x the 4-layer
+# with gp_mean / hgpmp 77.3 / 74.7 on the test tasks over seeds 0-2 against 77.0 / 76.0
+# (results/cpu/upper_deep_large/, 20k steps via experiment.upper.steps=20000; seed 2 10.7 %);
+# at 40k (extend_upper=true from the 20k run; seed 0, results/cpu/upper_deep_large_40k/)
+# 7.0 % in a wall and 84 / 84; not in Table I.  It costs about 2x the 4-layer
 # net per step.  Meant for medium and large; on umaze it replaces the eps key MLP.
 ablation_name: upper_deep
 experiment:

@@ -14,8 +14,10 @@
 # past 40k it learns slowly.  The old 20k budget is `ablation=upper_steps_20k`.
 # Twice the depth (ablation=upper_deep, 8 layers) reached 11.1 % at 20k steps in the pilot
 # loop (4 layers 18.3 %; docs/maze2d.md, "Depth, not width"), and 11.0 / 10.1 % at 20k in the
-# pipeline (seeds 0 / 1, results/cpu/upper_deep_large/), with gp_mean / hgpmp 79.0 / 77.0 on
-# the test tasks against this default's 76.0 / 75.5 on those seeds: not in Table I.
+# pipeline (seeds 0 / 1 / 2: 10.6 % mean, results/cpu/upper_deep_large/), with gp_mean / hgpmp
+# 77.3 / 74.7 on the test tasks against this default's 77.0 / 76.0; at 40k (extend_upper=true,
+# seed 0 only, results/cpu/upper_deep_large_40k/) 7.0 % and 84 / 84: not in Table I until
+# seeds 1 and 2 run at 40k.
 # The lower levels keep cpu.yaml's schedule.
 upper:
   steps: 40000
