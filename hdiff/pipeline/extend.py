@@ -2,8 +2,8 @@
 
 With a constant rate (``experiment.upper.lr_schedule=constant``) an upper level trained for
 k steps is the first k steps of the same config at K > k steps: same network, seed,
-batches and rate.  So a budget study need not start over: a new upper-level run whose
-identity (:func:`hdiff.pipeline.train.identity`) is found nowhere looks for the finished
+batches and rate.  So a budget study need not start over: a new upper-level run (one that
+is neither reused nor resumed; :func:`hdiff.pipeline.train.identity`) looks for the finished
 upper level of the same task, seed and scale whose identity is its own at fewer steps,
 restores that run's ``last.ckpt`` (weights, EMA, optimiser, step count) and trains on to K.
 
