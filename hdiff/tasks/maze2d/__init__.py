@@ -345,16 +345,25 @@ class Maze2DTask(Task):
         """Each sampled waypoint set against the demonstrated set (the window's own or a
         neighbour's) whose positions are nearest to it: ``nearest_pos_error`` (mean |ŷ − y*|
         of positions) and ``nearest_truth_share`` (how often y* is the window's own); the
-        calibration from those errors, as in :meth:`upper_report`."""
+        calibration from those errors, as in :meth:`upper_report`.
+
+        ``data_pos_error``: the data's own answer on the scale of ``pos_error``, the mean
+        position error of the S (samples per window) nearest training windows' waypoints
+        against the held-out window's, |y_j − y| for j = 1..S.  Each is a route the data
+        takes for nearly the same task, so a sampler of the data's own routes is off by about
+        this much; it is the reference for ``pos_error`` that the straight line is not."""
         samples = np.asarray(samples, np.float64)
-        cand = np.concatenate([np.asarray(items["upper_target"], np.float64)[:, None],
-                               np.asarray(demos, np.float64)], axis=1)      # (B, 1 + k, n, 4)
+        truth = np.asarray(items["upper_target"], np.float64)
+        cand = np.concatenate([truth[:, None], np.asarray(demos, np.float64)], axis=1)
         dist = ((samples[:, :, None, :, :2] - cand[:, None, :, :, :2]) ** 2).sum((-1, -2))
         best = dist.argmin(axis=-1)                                        # (B, S)
         nearest = np.take_along_axis(cand[:, None], best[:, :, None, None, None], 2)[:, :, 0]
         err = samples - nearest
         metrics = {"nearest_pos_error": float(np.linalg.norm(err[..., :2], axis=-1).mean()),
-                   "nearest_truth_share": float((best == 0).mean())}
+                   "nearest_truth_share": float((best == 0).mean()),
+                   "data_pos_error": float(np.linalg.norm(
+                       cand[:, 1:1 + samples.shape[1], :, :2] - truth[:, None, :, :2],
+                       axis=-1).mean())}
         return metrics, error_calibration(
             err, self.spec.key_var(),
             "errors of upper-level samples against the nearest demonstrated waypoint set of "

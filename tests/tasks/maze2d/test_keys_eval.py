@@ -96,3 +96,25 @@ def test_eval_conditions_and_keys_from_upper():
     plans = task.make_plans(ev["reference"], ev, {"upper": upper})
     assert plans["success"].mean() >= 0.9
     assert plans["maze"].shape == () and str(plans["maze"]) == "umaze"
+
+
+def test_nearest_calibration_and_the_datas_own_neighbour_error():
+    """Hand-built: samples 0.1 off the window's own waypoints pick the window (truth share
+    1, nearest error 0.1); the S = 2 nearest neighbours are 0.3 off the window (one in x,
+    one in y), so the data's own error is 0.3; the far third neighbour is not among the S."""
+    task = make_task()
+    n_wp = task.spec.times.size - 2
+    truth = np.zeros((3, n_wp, 4))
+    truth[..., 0] = np.linspace(-1.0, 1.0, n_wp)
+    truth[..., 1] = np.arange(3)[:, None] * 0.5
+    samples = np.repeat(truth[:, None], 2, axis=1)
+    samples[..., 0] += 0.1
+    demos = np.repeat(truth[:, None], 3, axis=1)
+    demos[:, 0, :, 0] += 0.3
+    demos[:, 1, :, 1] -= 0.3
+    demos[:, 2, :, :2] += 5.0
+    metrics, calibration = task.nearest_calibration(samples, {"upper_target": truth}, demos)
+    assert metrics["nearest_truth_share"] == 1.0
+    assert metrics["nearest_pos_error"] == pytest.approx(0.1)
+    assert metrics["data_pos_error"] == pytest.approx(0.3)
+    np.testing.assert_allclose(np.asarray(calibration["key_var"])[1:-1, 0], 0.01)
