@@ -9,9 +9,11 @@
 # 17.7 / 11.0 % at 10k / 20k steps against 27.6 / 19.3 % (13.0 % at 40k; seed 1: 10.1 % at 20k),
 # with gp_mean / hgpmp 77.3 / 74.7 on the test tasks over seeds 0-2 against 77.0 / 76.0
 # (results/cpu/upper_deep_large/, 20k steps via experiment.upper.steps=20000; seed 2 10.7 %);
-# at 40k (extend_upper=true from the 20k run; seed 0, results/cpu/upper_deep_large_40k/)
-# 7.0 % in a wall and 84 / 84; not in Table I.  It costs about 2x the 4-layer
-# net per step.  Meant for medium and large; on umaze it replaces the eps key MLP.
+# at 40k (extend_upper=true from the 20k runs; seeds 0-2, results/cpu/upper_deep_large_40k/)
+# 7.4 % in a wall and gp_mean / hgpmp 85.0 / 84.0: large's default since 2026-12-22, so on
+# large this ablation is the default's config (its runs are Table I's large rows).  It
+# costs about 2x the 4-layer net per step.  On medium it deepens the 4-layer default; on
+# umaze it replaces the eps key MLP.
 ablation_name: upper_deep
 experiment:
   upper:

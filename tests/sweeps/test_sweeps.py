@@ -194,10 +194,11 @@ def test_a_sweep_launched_in_parts_expects_every_launch(tmp_path):
 
 def test_maze_cpu_upper_levels_are_set_per_maze():
     """conf/experiment_task/cpu_maze2d_{medium,large}.yaml: their upper levels are the
-    KeyTransformer, predict x0, see Fourier features of start and goal and train 10k / 40k
-    steps at lr 1e-3 (chosen on held-out windows, results/cpu/README.md); the
-    upper_steps_{20k,40k} ablations set other budgets and nothing else, upper_deep 8
-    transformer layers and nothing else; umaze keeps
+    KeyTransformer (4 / 8 layers), predict x0, see Fourier features of start and goal and
+    train 10k / 40k steps at lr 1e-3 (chosen on held-out windows, results/cpu/README.md);
+    the upper_steps_{20k,40k} ablations set other budgets and nothing else, upper_deep 8
+    transformer layers and upper_4_layers 4 and nothing else (on large the former is the
+    default's config, the latter its net before 2026-12-22); umaze keeps
     cpu.yaml's eps key-MLP upper level, so its Table I runs stay valid; the lower levels are
     cpu.yaml's on every maze."""
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
@@ -206,7 +207,8 @@ def test_maze_cpu_upper_levels_are_set_per_maze():
         assert upper_config(umaze, {})["model"]["cond_freqs"] == 0
         assert isinstance(build_net(umaze.experiment.upper.net, length=8, channels=4,
                                     cond_dim=64), KeyMLP)
-        for maze, steps, other in (("medium", 10000, "40k"), ("large", 40000, "20k")):
+        for maze, steps, other, layers in (("medium", 10000, "40k", 4),
+                                           ("large", 40000, "20k", 8)):
             cfg = compose("train", overrides=[f"task=maze2d_{maze}", "experiment=cpu",
                                               "method=hgpmp"])
             validate(cfg)
@@ -214,7 +216,7 @@ def test_maze_cpu_upper_levels_are_set_per_maze():
             assert (up["model"]["prediction"], up["model"]["cond_freqs"]) == ("x0", 4)
             assert (cfg.experiment.upper.steps, up["optim"]["lr"]) == (steps, 1e-3)
             net = build_net(cfg.experiment.upper.net, length=8, channels=4, cond_dim=64)
-            assert isinstance(net, KeyTransformer) and len(net.encoder.layers) == 4
+            assert isinstance(net, KeyTransformer) and len(net.encoder.layers) == layers
             assert net.inp.out_features == 128
             assert lower_config(cfg, {})["optim"] == lower_config(umaze, {})["optim"]
             budget = compose("train", overrides=[f"task=maze2d_{maze}", "experiment=cpu",
@@ -223,16 +225,23 @@ def test_maze_cpu_upper_levels_are_set_per_maze():
             assert budget.experiment.upper.steps == int(other[:-1]) * 1000 != steps
             assert upper_config(budget, {})["model"] == up["model"]
             assert lower_config(budget, {}) == lower_config(cfg, {})
-        deep = compose("train", overrides=["task=maze2d_large", "experiment=cpu",
-                                           "method=hgpmp", "ablation=upper_deep"])
-        validate(deep)           # 8 layers, width and everything else as large's default
-        net = build_net(deep.experiment.upper.net, length=8, channels=4, cond_dim=64)
-        assert isinstance(net, KeyTransformer) and len(net.encoder.layers) == 8
-        assert net.inp.out_features == 128
-        assert {k: v for k, v in upper_config(deep, {})["model"].items() if k != "net"} == \
-            {k: v for k, v in up["model"].items() if k != "net"}
-        assert deep.experiment.upper.steps == 40000
-        assert lower_config(deep, {}) == lower_config(cfg, {})
+        assert upper_config(compose("train", overrides=[
+            "task=maze2d_large", "experiment=cpu", "method=hgpmp", "ablation=upper_deep"]),
+            {}) == up                                   # large's default is the deep net
+        for maze, ablation, layers in (("medium", "upper_deep", 8),
+                                       ("large", "upper_4_layers", 4)):
+            base = compose("train", overrides=[f"task=maze2d_{maze}", "experiment=cpu",
+                                               "method=hgpmp"])
+            other = compose("train", overrides=[f"task=maze2d_{maze}", "experiment=cpu",
+                                                "method=hgpmp", f"ablation={ablation}"])
+            validate(other)      # the depth changes; width and everything else as the default
+            net = build_net(other.experiment.upper.net, length=8, channels=4, cond_dim=64)
+            assert isinstance(net, KeyTransformer) and len(net.encoder.layers) == layers
+            assert net.inp.out_features == 128
+            assert {k: v for k, v in upper_config(other, {})["model"].items() if k != "net"} == \
+                {k: v for k, v in upper_config(base, {})["model"].items() if k != "net"}
+            assert other.experiment.upper.steps == base.experiment.upper.steps
+            assert lower_config(other, {}) == lower_config(base, {})
         for bad, match in (("experiment.upper.prediction=v", "experiment.upper.prediction"),
                            ("experiment.upper.cond_freqs=-1", "experiment.upper.cond_freqs")):
             cfg = compose("train", overrides=["task=maze2d_medium", "experiment=cpu", bad])
