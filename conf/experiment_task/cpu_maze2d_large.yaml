@@ -5,8 +5,9 @@
 # transformer was chosen first on held-out large windows
 # (results/cpu/upper_level/large_transformer.csv, docs/maze2d.md): waypoint sets with a
 # waypoint in a wall 36.5 / 27.0 / 18.3 % at 5k / 10k / 20k steps (the data's own 1.6 %),
-# against the key MLP's 46.9 % at 60k; in the full pipeline 19.0 % at 20k and 13.3 % at 40k (mean of seeds 0-2, 1000 windows x 4 samples; results/cpu/README.md, "40k steps as
-# large's default").  40k steps took 105-135 min here at one thread beside other jobs.
+# against the key MLP's 46.9 % at 60k; in the full pipeline 19.0 % at 20k and 13.3 % at 40k
+# (mean of seeds 0-2, 1000 windows x 4 samples; results/cpu/README.md, "40k steps as large's
+# default").  Its 40k steps took 105-135 min here at one thread beside other jobs.
 # A cosine decay of the rate (ablation=upper_cosine_lr: 13.9 % at 40k) and lr 2e-3 (15.9 %
 # at 20k) did not replace steps (results/cpu/README.md, "The large upper level's learning
 # rate").  One 80k-step run with its held-out curve (experiment.upper.report.every) stays
