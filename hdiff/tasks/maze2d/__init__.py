@@ -353,8 +353,8 @@ class Maze2DTask(Task):
         takes for nearly the same task, so a sampler of the data's own routes is off by about
         this much; it is the reference for ``pos_error`` that the straight line is not."""
         samples = np.asarray(samples, np.float64)
-        truth = np.asarray(items["upper_target"], np.float64)
-        cand = np.concatenate([truth[:, None], np.asarray(demos, np.float64)], axis=1)
+        truth, demos = (np.asarray(a, np.float64) for a in (items["upper_target"], demos))
+        cand = np.concatenate([truth[:, None], demos], axis=1)             # (B, 1 + k, n, 4)
         dist = ((samples[:, :, None, :, :2] - cand[:, None, :, :, :2]) ** 2).sum((-1, -2))
         best = dist.argmin(axis=-1)                                        # (B, S)
         nearest = np.take_along_axis(cand[:, None], best[:, :, None, None, None], 2)[:, :, 0]
@@ -362,7 +362,7 @@ class Maze2DTask(Task):
         metrics = {"nearest_pos_error": float(np.linalg.norm(err[..., :2], axis=-1).mean()),
                    "nearest_truth_share": float((best == 0).mean()),
                    "data_pos_error": float(np.linalg.norm(
-                       cand[:, 1:1 + samples.shape[1], :, :2] - truth[:, None, :, :2],
+                       demos[:, :samples.shape[1], :, :2] - truth[:, None, :, :2],
                        axis=-1).mean())}
         return metrics, error_calibration(
             err, self.spec.key_var(),
