@@ -9,7 +9,7 @@ structured_noise: true # ablation: false corrupts with N(0, I) (conditioning onl
 calibrated_ky: true    # K_y and dY from the upper level's measured errors (false: conf/task values)
 ky_reference: nearest  # K_y against the nearest demonstrated key set; truth: the window's own keys (docs/maze2d.md; KUKA: truth)
 ky_estimator: median   # the Gaussian fitting the errors' bulk, (median|e|/0.674)^2; mean_square (KUKA) (docs/maze2d.md)
-mse_weight: 1.0        # adds lambda * MSE(x0_hat, x0) to eq. (16); 0: eq. (16) alone (ablation: mahalanobis_only)
+mse_weight: 1.0        # adds lambda * MSE(x0_hat, x0) to eq. (16); 0: eq. (16) alone (ablations: mahalanobis_only, mse_x0.1, mse_x0.01)
 ky_scale: 1.0          # multiplies the task's key-state variances K_y
 gp:
   model: constant_velocity   # or constant_acceleration
