@@ -1,7 +1,7 @@
 # @package _global_
-# the data-space MSE term of hgpmp's loss at a hundredth of its weight (method.mse_weight 0.01):
-# between eq. (16) alone (mahalanobis_only, where the network leaves xi as it is) and the
-# default, whose network follows the data 0.12 from xi on medium
+# the data-space MSE term of hgpmp's loss at a hundredth of its weight (method.mse_weight 0.01),
+# between eq. (16) alone (mahalanobis_only: the network leaves xi as it is) and the default 1;
+# measured on medium it moves the plans 0.12 from xi as the default does (results/cpu/README.md)
 ablation_name: mse_x0.01
 method:
   mse_weight: 0.01

@@ -249,31 +249,34 @@ def test_maze_cpu_upper_levels_are_set_per_maze():
                 validate(cfg)
 
 
+
 ABLATIONS = sorted(p.stem for p in (CONF_DIR / "ablation").glob("*.yaml"))
+
+
+def medium_hgpmp(ablation: str):
+    """The train config of hgpmp on medium at cpu scale with one ablation file."""
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose("train", overrides=["task=maze2d_medium", "experiment=cpu",
+                                           "method=hgpmp", f"ablation={ablation}"])
 
 
 @pytest.mark.parametrize("ablation", ABLATIONS)
 def test_every_ablation_composes_and_names_itself(ablation):
     """Every conf/ablation file composes with hgpmp on medium at cpu scale, passes the
     config check and tags its runs with its own file name (the tables' row label)."""
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("train", overrides=["task=maze2d_medium", "experiment=cpu",
-                                          "method=hgpmp", f"ablation={ablation}"])
-        validate(cfg)
-        assert cfg.ablation_name == ablation
+    cfg = medium_hgpmp(ablation)
+    validate(cfg)
+    assert cfg.ablation_name == ablation
 
 
 def test_mse_weight_ablations_change_only_the_weight():
     """mse_x0.1 / mse_x0.01 scale the data-space term of hgpmp's loss and nothing else;
     mahalanobis_only drops it (eq. 16 alone)."""
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        def lower(ablation):
-            cfg = compose("train", overrides=["task=maze2d_medium", "experiment=cpu",
-                                              "method=hgpmp", f"ablation={ablation}"])
-            return OmegaConf.to_container(cfg.method, resolve=True)
+    def method(ablation):
+        return OmegaConf.to_container(medium_hgpmp(ablation).method, resolve=True)
 
-        base = lower("none")
-        assert base["mse_weight"] == 1.0
-        for ablation, weight in (("mse_x0.1", 0.1), ("mse_x0.01", 0.01),
-                                 ("mahalanobis_only", 0.0)):
-            assert lower(ablation) == {**base, "mse_weight": weight}
+    base = method("none")
+    assert base["mse_weight"] == 1.0
+    for ablation, weight in (("mse_x0.1", 0.1), ("mse_x0.01", 0.01),
+                             ("mahalanobis_only", 0.0)):
+        assert method(ablation) == {**base, "mse_weight": weight}
