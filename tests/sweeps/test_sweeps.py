@@ -1,5 +1,6 @@
 """Sweep files: every job composes; two tiny jobs per file run end to end (two of them in
-parallel against one sqlite store); a re-launch skips finished jobs."""
+parallel against one sqlite store); a re-launch skips finished jobs.  Ablation files:
+each composes and names itself."""
 
 from __future__ import annotations
 
@@ -247,7 +248,6 @@ def test_maze_cpu_upper_levels_are_set_per_maze():
             cfg = compose("train", overrides=["task=maze2d_medium", "experiment=cpu", bad])
             with pytest.raises(ValueError, match=match):
                 validate(cfg)
-
 
 
 ABLATIONS = sorted(p.stem for p in (CONF_DIR / "ablation").glob("*.yaml"))
