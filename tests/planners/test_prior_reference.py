@@ -1,6 +1,6 @@
 """The learning-free reference and hgpmp's start at its prior: gp_mean plans exactly the GP
-posterior mean ξ of eq. (8), an untrained hgpmp plans ξ, and calibrated K_y replaces the
-configured one in both training and planning."""
+posterior mean ξ of eq. (8), an untrained hgpmp plans ξ, calibrated K_y replaces the
+configured one in both training and planning, and inpainting pins hgpmp's endpoints."""
 
 from __future__ import annotations
 
@@ -180,3 +180,26 @@ def test_assess_upper_recovers_a_known_error_scale(setup, monkeypatch):
         lo, hi = sigma[k, 0] * np.sqrt(np.pi / 2), sigma[k, 1] * np.sqrt(np.pi / 2)
         assert lo < metrics[f"pos_error_{k}"] < hi
     assert 0.0 <= metrics["waypoint_collision_rate"] <= 1.0
+
+
+def test_inpainted_hgpmp_starts_at_the_start_and_ends_at_the_goal(setup):
+    """``method.inpaint=true`` (ablation inpaint_endpoints) re-imposes the start state and
+    the goal position after every reverse step: a network that moves the plan (random
+    weights) still starts exactly at the start and ends at the goal; without it the
+    plan's endpoints move with the network."""
+    task = setup["task"]
+    cond, keys = hand_keys(task)
+    plans = {}
+    for inpaint in (True, False):
+        h = planner(setup, "hgpmp", "method.calibrated_ky=false", f"method.inpaint={inpaint}")
+        torch.manual_seed(1)
+        with torch.no_grad():
+            for p in h.ema.module.parameters():
+                p.add_(0.3 * torch.randn_like(p))
+        plans[inpaint] = h.plan(cond, keys, torch.Generator().manual_seed(2))
+    for out in plans.values():   # the network does move the plan off ξ
+        assert (out["traj"] - out["prior_mean"]).abs().max() > 0.05
+    starts, goals = torch.as_tensor(cond["starts"]), torch.as_tensor(cond["goals"])
+    torch.testing.assert_close(plans[True]["traj"][:, 0], starts, atol=1e-5, rtol=0)
+    torch.testing.assert_close(plans[True]["traj"][:, -1, :2], goals, atol=1e-5, rtol=0)
+    assert (plans[False]["traj"][:, 0] - starts).abs().max() > 1e-3

@@ -1,6 +1,6 @@
 """Sweep files: every job composes; two tiny jobs per file run end to end (two of them in
 parallel against one sqlite store); a re-launch skips finished jobs.  Ablation files:
-each composes and names itself."""
+each composes and names itself; the method ablations change one setting each."""
 
 from __future__ import annotations
 
@@ -269,14 +269,18 @@ def test_every_ablation_composes_and_names_itself(ablation):
     assert cfg.ablation_name == ablation
 
 
-def test_mse_weight_ablations_change_only_the_weight():
-    """mse_x0.1 / mse_x0.01 scale the data-space term of hgpmp's loss and nothing else;
-    mahalanobis_only drops it (eq. 16 alone)."""
-    def method(ablation):
-        return OmegaConf.to_container(medium_hgpmp(ablation).method, resolve=True)
+@pytest.mark.parametrize("ablation, key, value", [
+    ("mse_x0.1", "mse_weight", 0.1), ("mse_x0.01", "mse_weight", 0.01),
+    ("mahalanobis_only", "mse_weight", 0.0),
+    ("inpaint_endpoints", "inpaint", True), ("residual_projected", "residual", "projected"),
+])
+def test_method_ablations_change_only_their_setting(ablation, key, value):
+    """The loss-weight ablations (mse_x0.*, mahalanobis_only: eq. 16 alone), start/goal
+    inpainting and the key-projected residual each change one setting of hgpmp's method
+    config against the default, and nothing else."""
+    def method(name):
+        return OmegaConf.to_container(medium_hgpmp(name).method, resolve=True)
 
     base = method("none")
-    assert base["mse_weight"] == 1.0
-    for ablation, weight in (("mse_x0.1", 0.1), ("mse_x0.01", 0.01),
-                             ("mahalanobis_only", 0.0)):
-        assert method(ablation) == {**base, "mse_weight": weight}
+    assert base[key] != value
+    assert method(ablation) == {**base, key: value}
