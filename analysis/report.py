@@ -4,7 +4,7 @@ Outputs (in ``out_dir``): ``table1``, ``diagnostics``, ``closed_loop`` (Maze2D r
 evaluated in closed loop), ``executed`` (KUKA: geometric and executed success),
 ``kuka_reach`` (KUKA: flag timing or motion, from the plans), ``maze_failures`` (Maze2D:
 how plans fail, and against ξ with the same keys, from the plans), ``table2``, ``ablations``
-and ``missing`` as ``.md`` and ``.tex``;
+(on Maze2D with each row's plans against their own ξ) and ``missing`` as ``.md`` and ``.tex``;
 ``runs.csv`` (one row per finished job, :mod:`analysis.export`), and with ``plans_dir``
 every job's ``plans.npz``;
 ``monitor_curves.png/.pdf`` (the 10-task monitor every ``experiment.eval.every`` steps)
@@ -25,7 +25,7 @@ evaluation of each training run, and its sampler settings).
 from __future__ import annotations
 
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -118,18 +118,19 @@ def _velocity_per_plan(runs: RunSet, cache: Path, report: Report) -> dict:
     return out
 
 
-def _family_plans(runs: RunSet, cache: Path, report: Report, family: str, table: str
-                  ) -> dict:
-    """The plans of every finished job of the task ``family``, keyed by evaluation run id
-    (a job without them is a note of ``table``)."""
+def _family_plans(runs: RunSet, cache: Path, report: Report, family: str, table: str,
+                  jobs: Iterable[Job] | None = None) -> dict:
+    """The plans of every finished job of the task ``family`` (of the grid's cells, or of
+    ``jobs``), keyed by evaluation run id (a job without them is a note of ``table``)."""
     out = {}
-    for (task, method, seed), job in runs.finished_cells().items():
-        if task_family(task) != family:
+    for job in runs.finished_cells().values() if jobs is None else jobs:
+        if task_family(job.task) != family or not job.finished or job.eval_run_id in out:
             continue
         try:
             out[job.eval_run_id] = load_plans(runs.tracking_uri, job.eval_run_id, cache)
         except (FileNotFoundError, ValueError) as err:
-            report.notes.append(f"{table}: no plans for {task}/{method}/s{seed}: {err}")
+            report.notes.append(f"{table}: no plans for {job.task}/{job.method}/s{job.seed}: "
+                                f"{err}")
     return out
 
 
@@ -219,7 +220,10 @@ def build_report(runs: RunSet, out_dir: str | Path, what: Sequence[str] = PARTS,
             else:
                 report.notes.append("Table II skipped: the runs hold no Maze2D task.")
         if "ablations" in parts:
-            _table(report, ablation_table(runs), reads)
+            grid = [j for j in runs.jobs if runs.in_grid(j)]
+            maze_plans = (_family_plans(runs, cache, report, "maze2d", "Ablations table", grid)
+                          if any(task_family(j.task) == "maze2d" for j in grid) else None)
+            _table(report, ablation_table(runs, plans=maze_plans), reads)
         if "curves" in parts:
             _curves(runs, report)
         if "training_efficiency" in parts:

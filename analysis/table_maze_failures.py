@@ -59,7 +59,20 @@ def against_reference(plans: Mapping[str, np.ndarray], reference: Mapping[str, n
         return None
     if not np.array_equal(np.asarray(plans["waypoints"]), np.asarray(reference["waypoints"])):
         return None
-    mine, theirs = outcomes(plans)["success"], outcomes(reference)["success"]
+    return _won_lost(outcomes(plans)["success"], outcomes(reference)["success"])
+
+
+def against_own_prior(plans: Mapping[str, np.ndarray]) -> tuple[int, int] | None:
+    """(won, lost) of ``plans`` against the GP mean ξ each was drawn around
+    (``prior_positions``, scored as a plan with the same goal), or None without it: what the
+    network adds over its own prior, plan by plan, for any run of hgpmp or gp_mean."""
+    if "prior_positions" not in plans:
+        return None
+    prior = outcomes({**plans, "positions": plans["prior_positions"]})["success"]
+    return _won_lost(outcomes(plans)["success"], prior)
+
+
+def _won_lost(mine: np.ndarray, theirs: np.ndarray) -> tuple[int, int]:
     return int((mine & ~theirs).sum()), int((theirs & ~mine).sum())
 
 

@@ -13,7 +13,12 @@ from analysis.runs import load_runs
 from analysis.table_closed_loop import closed_loop_table, has_closed_loop
 from analysis.table_executed import executed_table, has_executed
 from analysis.table_kuka_reach import reach_stats, reach_table
-from analysis.table_maze_failures import against_reference, failures_table, outcomes
+from analysis.table_maze_failures import (
+    against_own_prior,
+    against_reference,
+    failures_table,
+    outcomes,
+)
 from analysis.table_success import success_table
 from analysis.table_velocity import per_plan_velocity_mae, velocity_table
 from analysis.tables import MISSING, latex_escape
@@ -249,6 +254,38 @@ def test_against_reference_pairs_plans_with_the_same_keys_only():
     assert against_reference(mine, umaze_top_row_plans([0.6] * 3, waypoints=keys)) == (2, 0)
     assert against_reference(mine, umaze_top_row_plans([0.0] * 3, waypoints=keys + 1)) is None
     assert against_reference(umaze_top_row_plans([0.0] * 3), ref) is None
+
+
+def test_against_own_prior_scores_xi_as_a_plan_beside_each_plan():
+    mine = umaze_top_row_plans([0.0, 0.0, 0.6])                    # ok, ok, fails
+    xi = umaze_top_row_plans([0.6, 0.0, 0.0])["positions"]          # fails, ok, ok
+    assert against_own_prior({**mine, "prior_positions": xi}) == (1, 1)
+    assert against_own_prior({**mine, "prior_positions": mine["positions"]}) == (0, 0)
+    assert against_own_prior(mine) is None                           # no ξ in the plans
+
+
+def test_ablation_rows_count_their_plans_against_their_own_prior(store):
+    """Given each job's plans, every ablation row sums won / lost against ξ over its seeds:
+    ky_scale 0.5 plans (ok, ok, fail) against ξ (fail, ok, ok), ky_scale 2.0 plans that all
+    fail; a row whose plans hold no ξ gets no count."""
+    runs = load_runs(store.uri, sweep="abl")
+    xi = umaze_top_row_plans([0.6, 0.0, 0.0])["positions"]
+    plans = {}
+    for job in runs.jobs:
+        if job.train_run is not None and job.finished:
+            good = job.params["config.method.ky_scale"] == "0.5"
+            plans[job.eval_run_id] = {
+                **umaze_top_row_plans([0.0, 0.0, 0.6] if good else [0.6] * 3),
+                "prior_positions": xi}
+    table = ablation_table(runs, plans=plans)
+    col = table.columns.index("Against own ξ: won / lost")
+    assert [r[col] for r in table.rows] == ["2 / 2 (2 seeds)", "0 / 4 (2 seeds)"]
+    assert [r["against_prior"] for r in table.records] == [[2, 2], [0, 4]]
+    assert any(n.startswith("Against own ξ") for n in table.notes)
+    no_prior = {k: {n: v for n, v in p.items() if n != "prior_positions"}
+                for k, p in plans.items()}
+    assert [r[col] for r in ablation_table(runs, plans=no_prior).rows] == [MISSING] * 2
+    assert "Against own ξ: won / lost" not in ablation_table(runs).columns
 
 
 def test_failures_table_from_the_plans_of_each_seed(t1, tmp_path):
