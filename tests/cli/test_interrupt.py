@@ -11,7 +11,9 @@ import time
 
 from tests.cli.conftest import BIN, cli, common
 
-STEPS = 60
+#: long enough that the signal, sent 1 s after the first checkpoint (step 10), lands before
+#: the end on a fast machine too (60 steps once finished in 1 s, and the signal was lost)
+STEPS = 400
 
 
 def _loss(store: str, run_id: str) -> dict[int, float]:
