@@ -1,8 +1,8 @@
 # Hierarchical GPMP (ours): lower level under N(xi, K) from the GP posterior given the keys.
 kind: hgpmp
 prediction: x0        # x0 of the residual τ0 − ξ (see residual); eps is available too
-residual: data        # τ0 − ξ (data) or its key-projected form (projected, KUKA): refines ξ; false: τ0
-inpaint: false         # start/goal enter as tight soft observations of the prior
+residual: data        # τ0 − ξ (data) or its key-projected form (projected, KUKA; ablation: residual_projected): refines ξ; false: τ0
+inpaint: false         # start/goal enter as tight soft observations of the prior (ablation: inpaint_endpoints)
 perturb: true          # (dC, dY) perturbation of the training keys (Alg. 2); upper: the upper level's samples
 key_cond: true         # ablation: false drops the key features from the denoiser
 structured_noise: true # ablation: false corrupts with N(0, I) (conditioning only)
