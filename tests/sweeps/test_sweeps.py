@@ -284,3 +284,18 @@ def test_method_ablations_change_only_their_setting(ablation, key, value):
     base = method("none")
     assert base[key] != value
     assert method(ablation) == {**base, key: value}
+
+
+@pytest.mark.parametrize("ablation, n", [("waypoints_4", 4), ("waypoints_16", 16),
+                                          ("waypoints_24", 24)])
+def test_density_ablations_change_only_the_number_of_waypoints(ablation, n):
+    """The key-density sweep (issue 19, item 1): each waypoints_<n> file sets the task's
+    number of waypoints and leaves the rest of the task and the method as they are."""
+    def parts(name):
+        cfg = medium_hgpmp(name)
+        return (OmegaConf.to_container(cfg.task, resolve=True),
+                OmegaConf.to_container(cfg.method, resolve=True))
+
+    task, method = parts("none")
+    assert task["n_waypoints"] != n
+    assert parts(ablation) == ({**task, "n_waypoints": n}, method)
