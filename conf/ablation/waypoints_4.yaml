@@ -1,5 +1,6 @@
 # @package _global_
-# 4 Maze2D waypoints instead of 8
+# 4 Maze2D waypoints instead of the task's default (conf/task/maze2d_*.yaml: umaze
+# and large 8, medium 16); the density sweep of issue 19, item 1
 ablation_name: waypoints_4
 task:
   n_waypoints: 4

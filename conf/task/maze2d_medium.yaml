@@ -3,10 +3,10 @@ kind: maze2d
 name: maze2d_medium
 maze: medium
 horizon: 256               # Diffuser's horizon for this maze
-n_waypoints: 8             # key states between start and goal, at fixed evenly spaced times
-                           # (16 scored higher at cpu scale, 3 seeds: ablation=waypoints_16,
-                           # results/cpu/README.md "Key density in the pipeline"; every committed
-                           # medium table uses 8)
+n_waypoints: 16            # key states between start and goal, at fixed evenly spaced times:
+                           # one every 15 steps (HD's K). Chosen on 3 seeds and two task sets
+                           # over 4, 8, 16 and 24 (ablation=waypoints_<n>; results/cpu/README.md
+                           # "Key density in the pipeline")
 diffusion_steps: 256       # Diffuser's number of diffusion steps for this maze
 key_var:                   # diagonal of K_y (world units^2, (units/s)^2)
   start_var: 1.0e-4        # start state, all four dims

@@ -286,16 +286,20 @@ def test_method_ablations_change_only_their_setting(ablation, key, value):
     assert method(ablation) == {**base, key: value}
 
 
-@pytest.mark.parametrize("ablation, n", [("waypoints_4", 4), ("waypoints_16", 16),
-                                          ("waypoints_24", 24)])
-def test_density_ablations_change_only_the_number_of_waypoints(ablation, n):
+@pytest.mark.parametrize("task_name", ["maze2d_umaze", "maze2d_medium", "maze2d_large"])
+def test_density_ablations_change_only_the_number_of_waypoints(task_name):
     """The key-density sweep (issue 19, item 1): each waypoints_<n> file sets the task's
-    number of waypoints and leaves the rest of the task and the method as they are."""
-    def parts(name):
-        cfg = medium_hgpmp(name)
+    number of waypoints and leaves the rest of the task and the method as they are, and
+    on every maze the files hold its default and at least two other settings."""
+    def parts(ablation):
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            cfg = compose("train", overrides=[f"task={task_name}", "experiment=cpu",
+                                               "method=hgpmp", f"ablation={ablation}"])
         return (OmegaConf.to_container(cfg.task, resolve=True),
                 OmegaConf.to_container(cfg.method, resolve=True))
 
     task, method = parts("none")
-    assert task["n_waypoints"] != n
-    assert parts(ablation) == ({**task, "n_waypoints": n}, method)
+    settings = sorted(int(a.split("_")[1]) for a in ABLATIONS if a.startswith("waypoints_"))
+    assert task["n_waypoints"] in settings and len(settings) >= 3
+    for n in settings:
+        assert parts(f"waypoints_{n}") == ({**task, "n_waypoints": n}, method)
