@@ -253,10 +253,10 @@ def test_maze_cpu_upper_levels_are_set_per_maze():
 ABLATIONS = sorted(p.stem for p in (CONF_DIR / "ablation").glob("*.yaml"))
 
 
-def medium_hgpmp(ablation: str):
-    """The train config of hgpmp on medium at cpu scale with one ablation file."""
+def hgpmp_config(ablation: str, task: str = "maze2d_medium"):
+    """The train config of hgpmp on ``task`` at cpu scale with one ablation file."""
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose("train", overrides=["task=maze2d_medium", "experiment=cpu",
+        return compose("train", overrides=[f"task={task}", "experiment=cpu",
                                            "method=hgpmp", f"ablation={ablation}"])
 
 
@@ -264,7 +264,7 @@ def medium_hgpmp(ablation: str):
 def test_every_ablation_composes_and_names_itself(ablation):
     """Every conf/ablation file composes with hgpmp on medium at cpu scale, passes the
     config check and tags its runs with its own file name (the tables' row label)."""
-    cfg = medium_hgpmp(ablation)
+    cfg = hgpmp_config(ablation)
     validate(cfg)
     assert cfg.ablation_name == ablation
 
@@ -279,7 +279,7 @@ def test_method_ablations_change_only_their_setting(ablation, key, value):
     inpainting and the key-projected residual each change one setting of hgpmp's method
     config against the default, and nothing else."""
     def method(name):
-        return OmegaConf.to_container(medium_hgpmp(name).method, resolve=True)
+        return OmegaConf.to_container(hgpmp_config(name).method, resolve=True)
 
     base = method("none")
     assert base[key] != value
@@ -292,9 +292,7 @@ def test_density_ablations_change_only_the_number_of_waypoints(task_name):
     number of waypoints and leaves the rest of the task and the method as they are, and
     on every maze the files hold its default and at least two other settings."""
     def parts(ablation):
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-            cfg = compose("train", overrides=[f"task={task_name}", "experiment=cpu",
-                                               "method=hgpmp", f"ablation={ablation}"])
+        cfg = hgpmp_config(ablation, task_name)
         return (OmegaConf.to_container(cfg.task, resolve=True),
                 OmegaConf.to_container(cfg.method, resolve=True))
 
