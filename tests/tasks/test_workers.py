@@ -1,11 +1,16 @@
-"""Dataset folders appear whole or not at all; worker pools take the fair share."""
+"""Dataset folders appear whole or not at all; worker pools take the fair share and hand
+results back through files."""
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import signal
+
+import numpy as np
 import pytest
 
 from hdiff.pipeline import fair_share
-from hdiff.tasks.workers import n_workers, staged
+from hdiff.tasks.workers import WorkerPool, n_workers, staged
 
 
 def test_a_staged_folder_appears_only_when_complete(tmp_path):
@@ -28,3 +33,34 @@ def test_a_staged_folder_appears_only_when_complete(tmp_path):
 def test_workers_default_to_the_fair_share():
     assert n_workers(3) == 3
     assert n_workers(None) == fair_share.fair_threads()
+
+
+def _big(k: int) -> tuple[int, np.ndarray]:
+    """A result far larger than a pipe's 64 KiB buffer, which the pool must not send."""
+    return k, np.full(200_000, k, dtype=np.float64)
+
+
+def _sigint_disposition(k: int) -> bool:
+    return signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+
+
+def test_a_worker_pool_returns_large_results_in_order_through_files_it_removes():
+    with WorkerPool(2) as pool:
+        spool = pool.spool
+        got = list(pool.imap(_big, range(7)))
+        assert list(spool.iterdir()) == []                        # each file read and removed
+        assert all(pool.imap(_sigint_disposition, range(4)))      # Ctrl-C reaches the parent only
+    assert [k for k, _ in got] == list(range(7))
+    assert all(a.shape == (200_000,) and (a == k).all() for k, a in got)
+    assert not spool.exists()
+
+
+def test_leaving_a_worker_pool_early_ends_its_workers_and_removes_unread_results():
+    before = set(mp.active_children())
+    with pytest.raises(KeyboardInterrupt), WorkerPool(2) as pool:
+        spool = pool.spool
+        for k, _ in pool.imap(_big, range(10_000)):
+            if k == 3:
+                raise KeyboardInterrupt            # what a Ctrl-C in the parent raises
+    assert not spool.exists()
+    assert set(mp.active_children()) == before

@@ -22,7 +22,7 @@ from tqdm import tqdm
 from hdiff.tasks.kuka import storage
 from hdiff.tasks.kuka.demos import DemoConfig, single_demo
 from hdiff.tasks.kuka.scene import Scene
-from hdiff.tasks.workers import n_workers, worker_pool
+from hdiff.tasks.workers import WorkerPool, n_workers
 
 Attempt = Callable[[Scene, np.random.Generator, DemoConfig], tuple[list[dict] | None, str]]
 _SCENE: Scene | None = None
@@ -51,7 +51,7 @@ def _attempts(cfg: DemoConfig, seed: int, workers: int, batch: int, attempt: Att
         while True:
             yield _attempt((seed, k))
             k += 1
-    with worker_pool(workers, _init_worker, (cfg, attempt)) as pool:
+    with WorkerPool(workers, _init_worker, (cfg, attempt)) as pool:
         start = 0
         while True:
             jobs = [(seed, k) for k in range(start, start + batch)]

@@ -26,7 +26,7 @@ from tqdm import tqdm
 
 from hdiff.tasks.maze2d.layouts import Maze
 from hdiff.tasks.maze2d.physics import MAX_SPEED, PointMass
-from hdiff.tasks.workers import worker_pool
+from hdiff.tasks.workers import WorkerPool
 
 SUCCESS_RADIUS = 0.45
 
@@ -157,7 +157,7 @@ def simulate(cfg: GeneratorConfig, seed: int, workers: int = 1,
                 bar.update(n)
         else:
             jobs = [(cfg, seed, c, n) for c, n in enumerate(sizes)]
-            with worker_pool(workers) as pool:
+            with WorkerPool(workers) as pool:
                 for chunk, n in zip(pool.imap(_simulate_job, jobs), sizes, strict=True):
                     chunks.append(chunk)
                     bar.update(n)
