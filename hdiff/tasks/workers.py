@@ -4,13 +4,15 @@ Forked workers ignore SIGINT, so a Ctrl-C reaches only the parent: it leaves the
 ``with`` block, which terminates the workers at once (a pool whose workers also got the
 signal printed each one's traceback and ran on for about 25 s).
 
-A worker's result reaches the parent as the path of a file it pickled the result to,
-never through the pool's pipe.  CPython's ``Pool.terminate`` can deadlock when a worker is
-killed while it sends a result larger than the pipe buffer (64 KiB): the killed worker
-still holds the queue's write lock, and the pool's task thread waits on it for ever.  A
-maze chunk is megabytes, so a Ctrl-C that met a chunk on its way hung ``hdiff-datagen``
-(about 1 run in 100 of a stress test, and once in the test suite); a path is sent whole
-into the pipe's free space and releases the lock at once.
+A worker's result reaches the parent as the name of a file it pickled the result to,
+never through the pool's pipe.  CPython's ``Pool.terminate`` can hang for ever when it
+kills a worker halfway through sending a result larger than the pipe buffer (64 KiB): the
+pool's result thread, draining the pipe, blocks reading the rest of that message, and
+``terminate`` joins that thread (caught with faulthandler in a stress test of 4 MiB
+results with the pool left early: 2 exits of 400 hung; most likely also the Ctrl-C
+datagen test the one time it timed out, a maze chunk being megabytes).  A message of at
+most :data:`MAX_CHUNK` file names stays under ``PIPE_BUF`` (4096 bytes), which a pipe
+writes whole or not at all, so no message is ever cut (0 of 300 exits hung).
 
 Without an explicit count a pool takes the job's fair share of the cores
 (:mod:`hdiff.pipeline.fair_share`).  A dataset is written beside its place and moved
@@ -47,13 +49,19 @@ def _init(initializer: Callable | None, initargs: tuple) -> None:
         initializer(*initargs)
 
 
-def _spooled(func: Callable, spool: Path, job: Any) -> Path:
-    """Run ``func(job)`` in a worker and pickle its result to a new file under ``spool``."""
+#: the most results one message of the pool may carry: 64 names of 32 characters pickle
+#: to about 2.5 KB, under PIPE_BUF
+MAX_CHUNK = 64
+
+
+def _spooled(func: Callable, spool: Path, job: Any) -> str:
+    """Run ``func(job)`` in a worker, pickle its result to a new file under ``spool`` and
+    return the file's name."""
     result = func(job)
-    path = spool / f"{uuid.uuid4().hex}.pkl"
-    with open(path, "wb") as fh:
+    name = uuid.uuid4().hex
+    with open(spool / name, "wb") as fh:
         pickle.dump(result, fh, protocol=pickle.HIGHEST_PROTOCOL)
-    return path
+    return name
 
 
 def _unspooled(path: Path) -> Any:
@@ -79,9 +87,12 @@ class WorkerPool:
 
     def imap(self, func: Callable, jobs: Iterable, chunksize: int = 1) -> Iterator[Any]:
         """``func(job)`` for each job, in the jobs' order (``Pool.imap``)."""
-        paths = self._pool.imap(functools.partial(_spooled, func, self.spool), jobs,
+        if not 1 <= chunksize <= MAX_CHUNK:
+            raise ValueError(f"chunksize={chunksize}: a worker pool sends at most {MAX_CHUNK} "
+                             "results a message (hdiff/tasks/workers.py); pass a smaller one")
+        names = self._pool.imap(functools.partial(_spooled, func, self.spool), jobs,
                                 chunksize=chunksize)
-        return (_unspooled(path) for path in paths)
+        return (_unspooled(self.spool / name) for name in names)
 
     def __enter__(self) -> WorkerPool:
         return self

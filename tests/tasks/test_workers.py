@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from hdiff.pipeline import fair_share
-from hdiff.tasks.workers import WorkerPool, n_workers, staged
+from hdiff.tasks.workers import MAX_CHUNK, WorkerPool, n_workers, staged
 
 
 def test_a_staged_folder_appears_only_when_complete(tmp_path):
@@ -64,3 +64,10 @@ def test_leaving_a_worker_pool_early_ends_its_workers_and_removes_unread_results
                 raise KeyboardInterrupt            # what a Ctrl-C in the parent raises
     assert not spool.exists()
     assert set(mp.active_children()) == before
+
+
+def test_a_worker_pool_refuses_messages_too_long_to_cross_a_pipe_whole():
+    with WorkerPool(2) as pool:
+        assert list(pool.imap(_sigint_disposition, range(3), chunksize=MAX_CHUNK)) == [True] * 3
+        with pytest.raises(ValueError, match=f"at most {MAX_CHUNK} results a message"):
+            pool.imap(_big, range(3), chunksize=MAX_CHUNK + 1)
