@@ -4,7 +4,7 @@ name: maze2d_large
 maze: large
 horizon: 384               # Diffuser's horizon for this maze
 n_waypoints: 8             # key states between start and goal, at fixed evenly spaced times
-                           # (8: about 43 steps apart); 16 (HD's 15-step spacing, ablation=waypoints_16)
+                           # (8: about 43 steps apart); 16 (23 steps apart, ablation=waypoints_16)
                            # raise gp_mean by 5-9 points but hgpmp by 0-2 (seeds 0-1; results/cpu/README.md,
                            # "Large at 16 waypoints ..."), at 1.6-1.8x the upper level's wall time
 diffusion_steps: 256       # Diffuser's number of diffusion steps for this maze
